@@ -60,22 +60,31 @@ class AdaptiveFuzzySystem:
         """Return ``theta`` to its initial value."""
         self.theta = self.theta0.copy()
 
-    def basis(self, w_lower: np.ndarray, w_upper: np.ndarray) -> np.ndarray:
-        """``xi``, shape ``(B, M)``, for firing ``(M,)`` shared by all rows or ``(B, M)``."""
+    def basis(self, w_lower: np.ndarray, w_upper: np.ndarray,
+              theta: np.ndarray | None = None) -> np.ndarray:
+        """``xi``, shape ``(B, M)``, for firing ``(M,)`` shared by all rows or ``(B, M)``.
+
+        The interval basis depends on ``theta`` (its order decides the switch points); ``theta``
+        defaults to the system's own.
+        """
+        theta = self.theta if theta is None else theta
         if not self.interval:
-            w = np.broadcast_to(w_upper, self.theta.shape)
+            w = np.broadcast_to(w_upper, theta.shape)
             return w / w.sum(axis=-1, keepdims=True)
-        shape = self.theta.shape
+        shape = theta.shape
         _, _, xi_l, xi_r, _ = _reduce(np.broadcast_to(w_lower, shape),
-                                      np.broadcast_to(w_upper, shape), self.theta,
+                                      np.broadcast_to(w_upper, shape), theta,
                                       self.type_reduction)
         return 0.5 * (xi_l + xi_r)
 
-    def evaluate(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    def evaluate(self, x: np.ndarray, theta: np.ndarray | None = None
+                 ) -> tuple[np.ndarray, np.ndarray, int]:
         """Outputs ``y = theta . xi`` (``(B,)``), basis ``xi`` (``(B, M)``) and the clip count.
 
-        ``x`` has shape ``(n_inputs,)`` (firing shared by all rows) or ``(B, n_inputs)``.
+        ``x`` has shape ``(n_inputs,)`` (firing shared by all rows) or ``(B, n_inputs)``;
+        ``theta`` (default: the system's own) is read, never modified.
         """
+        theta = self.theta if theta is None else theta
         w_lower, w_upper, n_clipped = self.rule_base.firing(x)
-        xi = self.basis(w_lower, w_upper)
-        return np.einsum("bm,bm->b", self.theta, xi), xi, n_clipped
+        xi = self.basis(w_lower, w_upper, theta)
+        return np.einsum("bm,bm->b", theta, xi), xi, n_clipped

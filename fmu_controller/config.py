@@ -1,0 +1,246 @@
+"""Controller configuration as plain data, the paper's Table 1, and a TOML-able dict form.
+
+Every field of :class:`ControllerConfig` is a number, a string or a tuple of them, so a config
+round-trips through ``to_dict`` / :func:`config_from_dict` (and so through TOML or JSON).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+__all__ = [
+    "ControllerConfig",
+    "PAPER_RUN_NAMES",
+    "paper_config",
+    "config_from_dict",
+]
+
+REACHING_LAWS = ("fuzzy_super_twisting", "super_twisting", "sign")
+FUZZY_KINDS = ("it2", "t1")
+MF_FAMILIES = ("gauss_std", "gauss_mean", "triangular")
+PAPER_RUN_NAMES = ("IT2-AFSTC", "FSTC", "FSMC", "FSTC-high", "FSMC-high")
+
+_HALF_PI = math.pi / 2
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Everything that defines one controller of the class of eq. 5.
+
+    Dimensions: order ``n``, ``p`` outputs, ``k >= p`` inputs; the state is
+    ``[x, x', ..., x^(n-1)]`` (``n p`` values). Vectors indexed by output have length ``p``;
+    ``gamma_g`` and ``g_hat0`` are ``p x k`` nested tuples.
+
+    Attributes
+    ----------
+    reaching : ``"fuzzy_super_twisting"`` (IT2-AFSTC, eqs 21-24), ``"super_twisting"`` (FSTC,
+        eq. 35) or ``"sign"`` (FSMC, eq. 34).
+    fuzzy : ``"it2"`` or ``"t1"``: the kind of the F-hat, G-hat (and gain) fuzzy systems.
+    lam : sliding-surface slopes lambda_i (eq. 7), > 0.
+    gamma_f, gamma_g, gamma_a, gamma_b : learning rates of eqs 13 and 24, > 0.
+    alpha, beta : fixed super-twisting gains (FSTC); mu : sign gains (FSMC).
+    g_hat0 : the initial G-hat (every rule of g_ij starts at g_hat0[i][j], so G-hat(x) = g_hat0).
+    f_inputs, g_inputs : state indices feeding the F-hat and G-hat rule bases (default: the whole
+        state for F-hat, the positions x for G-hat).
+    state_radius : universe radius of each state component (inputs clipped to [-r, r]).
+    s_radius : universe radius of each s_i for the gain systems.
+    n_sets, mf, fou, t1_width : the fuzzy partitions (see :mod:`fmu_controller.membership`).
+    type_reduction : method of :func:`~fmu_controller.type_reduction.type_reduce`.
+    leakage : sigma-modification towards the initial estimate,
+        ``theta' = law - leakage * (theta - theta0)`` (0 = off). Leaking towards theta0 rather than
+        0 keeps G-hat near its nominal value, so it stays invertible.
+    theta_bound : projection of every theta onto ``[-theta_bound, theta_bound]`` (None = off).
+    u_max : saturation of each u_j to ``[-u_max, u_max]`` (None = off).
+    dead_zone : adaptation stops while ``|s_i| < dead_zone`` (0 = off).
+    on_invalid : ``"raise"`` (a non-finite measurement raises ValueError) or ``"hold"`` (the step
+        returns the last u and leaves the state untouched).
+    """
+
+    name: str = "IT2-AFSTC"
+    reaching: str = "fuzzy_super_twisting"
+    fuzzy: str = "it2"
+    n: int = 2
+    p: int = 2
+    k: int = 2
+    lam: tuple = (5.0, 6.0)
+    gamma_f: tuple = (130.0, 140.0)
+    gamma_g: tuple = ((0.005, 0.003), (0.002, 0.004))
+    gamma_a: tuple = (2800.0, 2880.0)
+    gamma_b: tuple = (200.0, 120.0)
+    alpha: tuple = (2.0, 3.0)
+    beta: tuple = (6.0, 7.0)
+    mu: tuple = (2.5, 2.2)
+    g_hat0: tuple = ((2.0, 0.0), (0.0, 6.0))
+    f_inputs: tuple | None = None
+    g_inputs: tuple | None = None
+    state_radius: tuple = (_HALF_PI, _HALF_PI, _HALF_PI, _HALF_PI)
+    s_radius: tuple = (1.0, 1.0)
+    n_sets: int = 3
+    mf: str = "gauss_std"
+    fou: tuple = (0.3, 0.5)
+    t1_width: float = 0.4
+    type_reduction: str = "km"
+    leakage: float = 0.0
+    theta_bound: float | None = None
+    u_max: float | None = None
+    dead_zone: float = 0.0
+    on_invalid: str = "raise"
+    extra: dict = field(default_factory=dict, compare=False)
+
+    def __post_init__(self) -> None:
+        _validate(self)
+
+    @property
+    def f_input_indices(self) -> tuple:
+        return tuple(range(self.n * self.p)) if self.f_inputs is None else tuple(self.f_inputs)
+
+    @property
+    def g_input_indices(self) -> tuple:
+        return tuple(range(self.p)) if self.g_inputs is None else tuple(self.g_inputs)
+
+    def to_dict(self) -> dict:
+        """A plain dict (lists for tuples, no ``None``) that :func:`config_from_dict` reads."""
+        out = {}
+        for f in dataclasses.fields(self):
+            if f.name == "extra":
+                continue
+            v = getattr(self, f.name)
+            if v is None:
+                continue
+            out[f.name] = _to_lists(v)
+        return out
+
+    def replace(self, **changes) -> ControllerConfig:
+        """A copy with some fields changed (validated)."""
+        return dataclasses.replace(self, **changes)
+
+
+def _to_lists(v):
+    if isinstance(v, tuple):
+        return [_to_lists(x) for x in v]
+    return v
+
+
+def _to_tuples(v):
+    if isinstance(v, list | tuple):
+        return tuple(_to_tuples(x) for x in v)
+    return v
+
+
+def config_from_dict(d: dict) -> ControllerConfig:
+    """Build a config from a plain dict (e.g. a TOML table); unknown keys raise ValueError."""
+    names = {f.name for f in dataclasses.fields(ControllerConfig)} - {"extra"}
+    unknown = sorted(set(d) - names)
+    if unknown:
+        raise ValueError(f"controller config: unknown field(s) {unknown}; allowed: {sorted(names)}")
+    return ControllerConfig(**{k: _to_tuples(v) for k, v in d.items()})
+
+
+def paper_config(name: str = "IT2-AFSTC") -> ControllerConfig:
+    """The paper's controllers (Table 1; high-gain baselines of Figs 17-22, DESIGN.md section 2).
+
+    ``name`` is one of ``IT2-AFSTC``, ``FSTC``, ``FSMC``, ``FSTC-high``, ``FSMC-high``.
+    Table 1's "gamma(1), gamma(2)" are gamma_f; its second "alpha_1" row is alpha_2 = 3.
+    """
+    if name == "IT2-AFSTC":
+        return ControllerConfig()
+    if name in ("FSTC", "FSTC-high"):
+        high = name.endswith("high")
+        return ControllerConfig(
+            name=name, reaching="super_twisting", fuzzy="t1",
+            gamma_f=(225.0, 230.0), gamma_g=((0.006, 0.002), (0.001, 0.004)),
+            alpha=(7.0, 8.0) if high else (2.0, 3.0), beta=(12.0, 15.0) if high else (6.0, 7.0),
+        )
+    if name in ("FSMC", "FSMC-high"):
+        high = name.endswith("high")
+        return ControllerConfig(
+            name=name, reaching="sign", fuzzy="t1",
+            gamma_f=(220.0, 227.0), gamma_g=((0.005, 0.002), (0.001, 0.003)),
+            mu=(5.0, 7.0) if high else (2.5, 2.2),
+        )
+    raise ValueError(f"name: expected one of {PAPER_RUN_NAMES}, got {name!r}")
+
+
+def _validate(c: ControllerConfig) -> None:
+    def fail(fld: str, expected: str) -> None:
+        raise ValueError(f"{fld}: expected {expected}, got {getattr(c, fld)!r}")
+
+    for fld in ("n", "p", "k", "n_sets"):
+        v = getattr(c, fld)
+        if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+            fail(fld, "an integer >= 1")
+    if c.k < c.p:
+        raise ValueError(f"k: expected k >= p (inputs >= outputs), got k={c.k}, p={c.p}")
+    if c.reaching not in REACHING_LAWS:
+        fail("reaching", f"one of {REACHING_LAWS}")
+    if c.fuzzy not in FUZZY_KINDS:
+        fail("fuzzy", f"one of {FUZZY_KINDS}")
+    if c.mf not in MF_FAMILIES:
+        fail("mf", f"one of {MF_FAMILIES}")
+    if c.on_invalid not in ("raise", "hold"):
+        fail("on_invalid", "'raise' or 'hold'")
+    from .type_reduction import METHODS
+
+    if c.type_reduction not in METHODS:
+        fail("type_reduction", f"one of {METHODS}")
+
+    def vector(fld: str, length: int, positive: bool, strict: bool = True) -> None:
+        v = getattr(c, fld)
+        if not isinstance(v, tuple) or len(v) != length:
+            fail(fld, f"{length} values")
+        for x in v:
+            if not isinstance(x, int | float) or not math.isfinite(x):
+                fail(fld, f"{length} finite numbers")
+            if positive and (x <= 0 if strict else x < 0):
+                fail(fld, f"{length} numbers {'>' if strict else '>='} 0")
+
+    def matrix(fld: str, positive: bool) -> None:
+        v = getattr(c, fld)
+        ok = isinstance(v, tuple) and len(v) == c.p and all(
+            isinstance(r, tuple) and len(r) == c.k for r in v)
+        if not ok:
+            fail(fld, f"a {c.p} x {c.k} matrix (nested lists)")
+        for r in v:
+            for x in r:
+                if not isinstance(x, int | float) or not math.isfinite(x):
+                    fail(fld, "finite numbers")
+                if positive and x <= 0:
+                    fail(fld, "numbers > 0")
+
+    vector("lam", c.p, True)
+    vector("gamma_f", c.p, True)
+    matrix("gamma_g", True)
+    # the gains of the other reaching laws are not used, so not checked against p
+    if c.reaching == "fuzzy_super_twisting":
+        vector("gamma_a", c.p, True)
+        vector("gamma_b", c.p, True)
+    elif c.reaching == "super_twisting":
+        vector("alpha", c.p, True, strict=False)
+        vector("beta", c.p, True, strict=False)
+    else:
+        vector("mu", c.p, True, strict=False)
+    matrix("g_hat0", False)
+    vector("state_radius", c.n * c.p, True)
+    vector("s_radius", c.p, True)
+    if not (isinstance(c.fou, tuple) and len(c.fou) == 2 and 0 < c.fou[0] <= c.fou[1]):
+        fail("fou", "(lower, upper) with 0 < lower <= upper")
+    if not c.t1_width > 0:
+        fail("t1_width", "a number > 0")
+    if not (math.isfinite(c.leakage) and c.leakage >= 0):
+        fail("leakage", "a number >= 0")
+    if not (math.isfinite(c.dead_zone) and c.dead_zone >= 0):
+        fail("dead_zone", "a number >= 0")
+    for fld in ("theta_bound", "u_max"):
+        v = getattr(c, fld)
+        if v is not None and not (math.isfinite(v) and v > 0):
+            fail(fld, "None or a number > 0")
+    for fld, idx in (("f_inputs", c.f_inputs), ("g_inputs", c.g_inputs)):
+        if idx is None:
+            continue
+        if not isinstance(idx, tuple) or len(idx) == 0 or any(
+                not isinstance(i, int) or not 0 <= i < c.n * c.p for i in idx):
+            fail(fld, f"a non-empty list of state indices in [0, {c.n * c.p - 1}]")
+        if len(set(idx)) != len(idx):
+            fail(fld, "distinct state indices")
