@@ -1,4 +1,4 @@
-"""Plant models (the two-link arm of the paper, a reference trajectory generator) and their FMU slaves.
+"""Plant models (the paper's two-link arm, a reference trajectory generator) and their FMU slaves.
 
 Pure numpy apart from the FMU slave modules.
 """

@@ -1,0 +1,570 @@
+"""Thin FMI 2.0 co-simulation adapter shared by every slave of this project (pythonfmu 0.7).
+
+The slaves translate FMI variables to and from the pure-numpy controller and plant objects; this
+module holds everything that is about FMI and pythonfmu and nothing about the models:
+
+* a declarative variable table (:class:`Var`) with units, descriptions, min/max, causality,
+  variability, initial and output dependencies, registered with pythonfmu and rendered into a
+  complete ``modelDescription.xml`` (``to_xml`` override: UnitDefinitions, VendorAnnotations with
+  the build's Python/numpy/pythonfmu versions, ModelStructure Outputs and InitialUnknowns with
+  dependencies, ``variability="discrete"`` for Integer/Boolean, a GUID fixed by the build);
+* error containment (DESIGN.md section 4): a Python exception anywhere in a pythonfmu callback
+  becomes fmi2Fatal and may crash the host afterwards, so setters store without raising, getters
+  never raise, :meth:`FmiAdapter.do_step` validates and catches everything, logs a message naming
+  the variable and the value through the FMI logger *and* on stderr, latches the failure and
+  returns False (fmi2Discard) now and at every later step;
+* real FMU state: :meth:`FmiAdapter._get_fmu_state` / :meth:`FmiAdapter._set_fmu_state` save
+  and restore every variable and the model's internal state (learned parameters, integrators)
+  as a deep, JSON-safe copy (pythonfmu's default keeps a reference to live objects and saves
+  registered variables only); pythonfmu serialises that dict with ``json``.
+
+``fmi2Reset`` is handled by pythonfmu itself: it constructs a new Python instance, which is the
+freshly instantiated state by construction.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, ClassVar
+from xml.etree.ElementTree import Element, SubElement
+
+from pythonfmu import Fmi2Slave
+from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
+from pythonfmu.variables import Boolean, Integer, Real, String
+
+__all__ = [
+    "UNIT_DEFINITIONS",
+    "FmiAdapter",
+    "FmuFailure",
+    "Var",
+    "check_finite",
+    "check_positive",
+    "check_nonnegative",
+]
+
+#: SI base-unit exponents of the units the slaves use (FMI 2.0 ``<BaseUnit>`` attributes).
+UNIT_DEFINITIONS: dict[str, dict[str, int]] = {
+    "rad": {"rad": 1},
+    "rad/s": {"rad": 1, "s": -1},
+    "rad/s2": {"rad": 1, "s": -2},
+    "N.m": {"kg": 1, "m": 2, "s": -2},
+    "s": {"s": 1},
+    "1/s": {"s": -1},
+    "kg": {"kg": 1},
+    "m": {"m": 1},
+    "m/s2": {"m": 1, "s": -2},
+}
+
+_TYPES = ("Real", "Integer", "Boolean", "String")
+
+
+class FmuFailure(Exception):
+    """A problem the slave reports to the host as fmi2Discard (message names variable and value)."""
+
+
+@dataclass
+class Var:
+    """One FMI scalar variable of a slave.
+
+    Parameters
+    ----------
+    name : str
+        Structured FMI name, e.g. ``"q[1]"`` or ``"gamma_g[1,2]"``.
+    type : {"Real", "Integer", "Boolean", "String"}
+    causality : {"input", "output", "parameter", "local"}
+    start : float, int, bool or str
+        Start value (the default value of parameters and inputs; the value of outputs with
+        ``initial="exact"``). Ignored in the XML when ``initial == "calculated"``.
+    variability : str, optional
+        Default: ``continuous`` for Real inputs/outputs, ``discrete`` for other inputs/outputs,
+        ``fixed`` for parameters.
+    initial : {"exact", "calculated"}, optional
+        Only for outputs; default ``"exact"``.
+    unit, description : str, optional
+    min, max : float, optional
+        Declared range (the slave still validates at initialization).
+    depends : sequence of str, optional
+        For outputs: the inputs the output depends on directly (FMI ``dependencies``); the
+        empty default means no direct feedthrough (the output changes only in doStep).
+    init_depends : sequence of str, optional
+        For calculated outputs: the parameters they are computed from at initialization.
+    """
+
+    name: str
+    type: str
+    causality: str
+    start: Any = None
+    variability: str | None = None
+    initial: str | None = None
+    unit: str | None = None
+    description: str | None = None
+    min: float | None = None
+    max: float | None = None
+    depends: Sequence[str] = ()
+    init_depends: Sequence[str] | None = None
+
+    def __post_init__(self) -> None:
+        if self.type not in _TYPES:
+            raise ValueError(f"Var {self.name}: type must be one of {_TYPES}, got {self.type!r}")
+        if self.causality not in ("input", "output", "parameter", "local"):
+            raise ValueError(f"Var {self.name}: bad causality {self.causality!r}")
+        if self.variability is None:
+            if self.causality == "parameter":
+                self.variability = "fixed"
+            elif self.type == "Real":
+                self.variability = "continuous"
+            else:
+                self.variability = "discrete"
+        if self.type != "Real" and self.variability == "continuous":
+            raise ValueError(f"Var {self.name}: only Real variables can be continuous")
+        if self.causality == "output" and self.initial is None:
+            self.initial = "exact"
+        if self.unit is not None and self.unit not in UNIT_DEFINITIONS:
+            raise ValueError(f"Var {self.name}: unit {self.unit!r} not in UNIT_DEFINITIONS")
+
+    def coerce(self, value: Any) -> Any:
+        """Convert a value coming from the host to this variable's Python type (never raises)."""
+        try:
+            if self.type == "Real":
+                return float(value)
+            if self.type == "Integer":
+                return int(value)
+            if self.type == "Boolean":
+                return bool(value)
+            return str(value)
+        except Exception:  # noqa: BLE001 - a setter must never raise
+            return float("nan") if self.type == "Real" else value
+
+
+def _fmt(value: Any, type_: str) -> str:
+    """Render a start/min/max value for the XML (floats with round-trip precision)."""
+    if type_ == "Real":
+        return repr(float(value))
+    if type_ == "Integer":
+        return str(int(value))
+    if type_ == "Boolean":
+        return "true" if value else "false"
+    return str(value)
+
+
+def check_finite(name: str, value: float) -> float:
+    """Return ``value`` or raise :class:`FmuFailure` naming ``name`` if it is NaN or infinite."""
+    if not math.isfinite(value):
+        raise FmuFailure(f"{name} = {value!r} is not finite")
+    return value
+
+
+def check_positive(name: str, value: float) -> float:
+    """Return ``value`` or raise :class:`FmuFailure` unless it is finite and > 0."""
+    if not (math.isfinite(value) and value > 0.0):
+        raise FmuFailure(f"parameter {name} = {value!r} is out of range: must be finite and > 0")
+    return value
+
+
+def check_nonnegative(name: str, value: float) -> float:
+    """Return ``value`` or raise :class:`FmuFailure` unless it is finite and >= 0."""
+    if not (math.isfinite(value) and value >= 0.0):
+        raise FmuFailure(f"parameter {name} = {value!r} is out of range: must be finite and >= 0")
+    return value
+
+
+def _dedupe_sys_path(resources: str | None) -> None:
+    """Drop the copies of ``resources`` that pythonfmu adds to sys.path at every instantiation.
+
+    pythonfmu's fmi2Instantiate inserts the resources folder at ``sys.path[0]`` each time, so
+    a host that instantiates an FMU many times grows sys.path (and slows every later import).
+    The first occurrence stays; the FMU's modules are already imported anyway.
+    """
+    if not resources:
+        return
+    try:
+        while sys.path.count(resources) > 1:
+            idx = len(sys.path) - 1 - sys.path[::-1].index(resources)
+            del sys.path[idx]
+    except Exception:  # noqa: BLE001 - never fail an instantiation over this
+        pass
+
+
+class FmiAdapter(Fmi2Slave):
+    """Base class of the project's slaves: variable table, error containment, deep FMU state.
+
+    Subclasses define :meth:`_variables` (the table), :meth:`_initialize` (build the model
+    object from the parameter values, validate them, publish the initial outputs),
+    :meth:`_step` (one communication step), and :meth:`_model_state` /
+    :meth:`_restore_model_state` (JSON-safe internal state). Values of all variables live in
+    ``self.v`` (name -> value).
+
+    Class attributes set by ``build_fmus.py`` in the generated slave script: ``fmu_guid``,
+    ``fmu_build`` (dict with python/numpy/pythonfmu versions, source hash, package name).
+    """
+
+    fmu_guid: ClassVar[str | None] = None
+    fmu_build: ClassVar[dict[str, str]] = {}
+    fmu_description: ClassVar[str | None] = None
+    fmu_options: ClassVar[dict[str, bool]] = {
+        "needsExecutionTool": False,
+        "canHandleVariableCommunicationStepSize": True,
+        "canInterpolateInputs": False,
+        "canBeInstantiatedOnlyOncePerProcess": False,
+        "canGetAndSetFMUstate": True,
+        "canSerializeFMUstate": True,
+    }
+    #: (startTime, stopTime, stepSize) of the DefaultExperiment.
+    fmu_experiment: ClassVar[tuple[float, float, float]] = (0.0, 20.0, 1e-3)
+    fmu_author: ClassVar[str] = "it2afstc-fmu contributors"
+    fmu_license: ClassVar[str] = "MIT"
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        _dedupe_sys_path(kwargs.get("resources"))
+        if self.fmu_guid is not None:
+            self.guid = self.fmu_guid
+        if self.fmu_description is not None:
+            self.description = self.fmu_description
+        self.version = self.fmu_build.get("version", "0.1.0")
+        self.author = self.fmu_author
+        self.license = self.fmu_license
+        self.modelName = type(self).__name__
+        self.v: dict[str, Any] = {}
+        self.phase = "instantiated"  # -> "initialization" -> "running"
+        self.failed: str | None = None
+        self.start_time = 0.0
+        self.specs: list[Var] = list(self._variables())
+        self.spec_by_name: dict[str, Var] = {}
+        for spec in self.specs:
+            if spec.name in self.spec_by_name:
+                raise ValueError(f"duplicate variable name {spec.name}")
+            self.spec_by_name[spec.name] = spec
+            self.v[spec.name] = spec.coerce(spec.start) if spec.start is not None else (
+                0.0 if spec.type == "Real" else 0 if spec.type == "Integer" else False
+            )
+            self.register_variable(self._make_pyfmu_var(spec), nested=False)
+
+    # ------------------------------------------------------------------ to be overridden
+    def _variables(self) -> Sequence[Var]:
+        """The variable table (order = value references)."""
+        raise NotImplementedError
+
+    def _initialize(self) -> None:
+        """Build the model from ``self.v`` parameters; raise FmuFailure on a bad value."""
+        raise NotImplementedError
+
+    def _step(self, t: float, h: float) -> None:
+        """Advance one communication step; raise FmuFailure (or anything) on a problem."""
+        raise NotImplementedError
+
+    def _model_state(self) -> Any:
+        """JSON-safe internal state of the model (None before initialization)."""
+        return None
+
+    def _restore_model_state(self, state: Any) -> None:
+        """Inverse of :meth:`_model_state` (``self.v`` is already restored)."""
+
+    def _initial_outputs(self) -> None:
+        """Write the outputs that are valid before the first step into ``self.v``.
+
+        Called at instantiation and on every parameter change before the first step, so that
+        calculated outputs are right whenever the host reads them (default: nothing).
+        """
+
+    # ------------------------------------------------------------------ registration
+    def _make_pyfmu_var(self, spec: Var):
+        name = spec.name
+        values = self.v
+
+        def getter(_n: str = name) -> Any:
+            return values[_n]
+
+        setter: Callable[[Any], None] | None = None
+        if spec.causality in ("input", "parameter"):
+
+            def setter(value: Any, _s: Var = spec) -> None:
+                self._store(_s, value)
+
+        cls = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}[spec.type]
+        causality = {
+            "input": Fmi2Causality.input,
+            "output": Fmi2Causality.output,
+            "parameter": Fmi2Causality.parameter,
+            "local": Fmi2Causality.local,
+        }[spec.causality]
+        variability = getattr(Fmi2Variability, spec.variability)
+        return cls(
+            name,
+            causality=causality,
+            variability=variability,
+            description=spec.description,
+            getter=getter,
+            setter=setter,
+        )
+
+    def _store(self, spec: Var, value: Any) -> None:
+        """Setter body: store the coerced value; never raises (errors surface in do_step)."""
+        try:
+            if (
+                spec.causality == "parameter"
+                and spec.variability == "fixed"
+                and self.phase == "running"
+            ):
+                self.log(
+                    f"{self.instance_name}: parameter {spec.name} is fixed; setting it to "
+                    f"{value!r} after initialization is ignored",
+                    Fmi2Status.warning,
+                )
+                return
+            self.v[spec.name] = spec.coerce(value)
+            if spec.causality == "parameter" and self.phase != "running":
+                self._safe_initial_outputs()
+        except Exception as exc:  # noqa: BLE001
+            self._note_failure(f"setting {spec.name} = {value!r} failed: {exc}")
+
+    def _safe_initial_outputs(self) -> None:
+        try:
+            self._initial_outputs()
+        except Exception:  # noqa: BLE001 - bad parameters are reported at initialization
+            pass
+
+    # ------------------------------------------------------------------ robust get/set
+    def _lookup(self, vr: int, type_name: str) -> Var | None:
+        var = self.vars.get(vr)
+        if var is None or type(var).__name__ != type_name:
+            self._note_failure(f"value reference {vr} is not a {type_name} variable")
+            return None
+        return self.specs[vr]
+
+    def _get(self, vrs: list[int], type_name: str, default: Any) -> list[Any]:
+        out = []
+        v = self.v
+        specs = self.specs
+        nspecs = len(specs)
+        for vr in vrs:
+            if 0 <= vr < nspecs and specs[vr].type == type_name:
+                out.append(v[specs[vr].name])
+            else:
+                self._lookup(vr, type_name)
+                out.append(default)
+        return out
+
+    def get_real(self, vrs: list[int]) -> list[float]:  # noqa: D102 - pythonfmu API
+        return self._get(vrs, "Real", float("nan"))
+
+    def get_integer(self, vrs: list[int]) -> list[int]:  # noqa: D102
+        return self._get(vrs, "Integer", 0)
+
+    def get_boolean(self, vrs: list[int]) -> list[bool]:  # noqa: D102
+        return self._get(vrs, "Boolean", False)
+
+    def get_string(self, vrs: list[int]) -> list[str]:  # noqa: D102
+        return self._get(vrs, "String", "")
+
+    def _set(self, vrs: list[int], values: list[Any], type_name: str) -> None:
+        specs = self.specs
+        nspecs = len(specs)
+        for vr, value in zip(vrs, values):
+            if 0 <= vr < nspecs and specs[vr].type == type_name:
+                spec = specs[vr]
+                if spec.causality == "input":
+                    self.v[spec.name] = spec.coerce(value)
+                elif spec.causality == "parameter":
+                    self._store(spec, value)
+                else:
+                    self.log(
+                        f"{self.instance_name}: {spec.name} is an {spec.causality}; "
+                        f"setting it to {value!r} is ignored",
+                        Fmi2Status.warning,
+                    )
+            else:
+                self._lookup(vr, type_name)
+
+    def set_real(self, vrs: list[int], values: list[float]) -> None:  # noqa: D102
+        self._set(vrs, values, "Real")
+
+    def set_integer(self, vrs: list[int], values: list[int]) -> None:  # noqa: D102
+        self._set(vrs, values, "Integer")
+
+    def set_boolean(self, vrs: list[int], values: list[bool]) -> None:  # noqa: D102
+        self._set(vrs, values, "Boolean")
+
+    def set_string(self, vrs: list[int], values: list[str]) -> None:  # noqa: D102
+        self._set(vrs, values, "String")
+
+    # ------------------------------------------------------------------ failure handling
+    def _note_failure(self, message: str) -> None:
+        """Latch a failure (first message wins), log it with status discard and on stderr."""
+        text = f"{type(self).__name__} instance '{self.instance_name}': {message}"
+        if self.failed is None:
+            self.failed = text
+        try:
+            self.log(text, Fmi2Status.discard)
+        except Exception:  # noqa: BLE001
+            pass
+        try:
+            print(text, file=sys.stderr, flush=True)
+        except Exception:  # noqa: BLE001
+            pass
+
+    # ------------------------------------------------------------------ FMI life cycle
+    def setup_experiment(self, start_time: float, stop_time: float | None = None,
+                         tolerance: float | None = None) -> None:  # noqa: D102
+        try:
+            self.start_time = float(start_time)
+        except Exception as exc:  # noqa: BLE001
+            self._note_failure(f"setup_experiment failed: {exc}")
+
+    def enter_initialization_mode(self) -> None:  # noqa: D102
+        self.phase = "initialization"
+        self._safe_initial_outputs()
+
+    def exit_initialization_mode(self) -> None:  # noqa: D102
+        try:
+            self._initialize()
+        except Exception as exc:  # noqa: BLE001
+            self._note_failure(f"initialization failed: {exc}")
+        self.phase = "running"
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        """One communication step; False (fmi2Discard) on any problem, latched."""
+        if self.failed is not None:
+            self._note_failure(f"step at t = {current_time!r} refused: the instance failed earlier "
+                               f"({self.failed})")
+            return False
+        try:
+            if self.phase != "running":
+                raise FmuFailure("doStep called before exitInitializationMode")
+            if not (math.isfinite(step_size) and step_size > 0.0):
+                raise FmuFailure(f"communication step size {step_size!r} must be finite and > 0")
+            self._step(current_time, step_size)
+            return True
+        except FmuFailure as exc:
+            self._note_failure(f"t = {current_time!r}: {exc}")
+        except Exception as exc:  # noqa: BLE001 - never let anything escape to pythonfmu
+            self._note_failure(f"t = {current_time!r}: {type(exc).__name__}: {exc}")
+        return False
+
+    def terminate(self) -> None:  # noqa: D102
+        pass
+
+    # ------------------------------------------------------------------ FMU state
+    def _get_fmu_state(self) -> dict[str, Any]:
+        """Deep JSON-safe snapshot of all variables, life-cycle flags and the model state."""
+        try:
+            state = {
+                "v": dict(self.v),
+                "phase": self.phase,
+                "failed": self.failed,
+                "start_time": self.start_time,
+                "model": self._model_state(),
+            }
+            return json.loads(json.dumps(state))
+        except Exception as exc:  # noqa: BLE001
+            self._note_failure(f"getting the FMU state failed: {exc}")
+            return {"invalid": True}
+
+    def _set_fmu_state(self, state: dict[str, Any]) -> None:
+        """Restore a snapshot of :meth:`_get_fmu_state` (copied: the stored one stays intact)."""
+        try:
+            if not isinstance(state, dict) or state.get("invalid") or "v" not in state:
+                raise FmuFailure("not a state of this FMU")
+            st = json.loads(json.dumps(state))
+            for name, value in st["v"].items():
+                spec = self.spec_by_name.get(name)
+                if spec is None:
+                    raise FmuFailure(f"state names unknown variable {name!r}")
+                self.v[name] = spec.coerce(value)
+            self.phase = st["phase"]
+            self.failed = st["failed"]
+            self.start_time = st["start_time"]
+            self._restore_model_state(st["model"])
+        except Exception as exc:  # noqa: BLE001
+            self._note_failure(f"setting the FMU state failed: {exc}")
+
+    # ------------------------------------------------------------------ model description
+    def to_xml(self, model_options: dict[str, str] | None = None) -> Element:
+        """Complete, deterministic modelDescription (no timestamp, GUID from the build)."""
+        opts = dict(self.fmu_options)
+        for key, value in (model_options or {}).items():
+            opts[key] = value
+        attrib = {
+            "fmiVersion": "2.0",
+            "modelName": self.modelName,
+            "guid": str(self.guid),
+            "description": self.description or self.modelName,
+            "author": self.author,
+            "version": self.version,
+            "license": self.license,
+            "generationTool": f"build_fmus.py with PythonFMU {self.fmu_build.get('pythonfmu', '')}"
+            .strip(),
+            "variableNamingConvention": "structured",
+            "numberOfEventIndicators": "0",
+        }
+        root = Element("fmiModelDescription", attrib)
+        cs = {"modelIdentifier": self.modelName}
+        for key, value in opts.items():
+            cs[key] = str(value).lower()
+        cs["canNotUseMemoryManagementFunctions"] = "true"
+        SubElement(root, "CoSimulation", cs)
+
+        units = sorted({s.unit for s in self.specs if s.unit})
+        if units:
+            ud = SubElement(root, "UnitDefinitions")
+            for u in units:
+                ue = SubElement(ud, "Unit", {"name": u})
+                SubElement(ue, "BaseUnit", {k: str(e) for k, e in UNIT_DEFINITIONS[u].items()})
+
+        cats = SubElement(root, "LogCategories")
+        for cat, desc in self.log_categories.items():
+            SubElement(cats, "Category", {"name": cat, "description": desc})
+
+        t0, t1, dt = self.fmu_experiment
+        SubElement(root, "DefaultExperiment",
+                   {"startTime": repr(t0), "stopTime": repr(t1), "stepSize": repr(dt)})
+
+        va = SubElement(root, "VendorAnnotations")
+        tool = SubElement(va, "Tool", {"name": "it2afstc-fmu"})
+        SubElement(tool, "Build", {k: str(v) for k, v in sorted(self.fmu_build.items())})
+
+        mv = SubElement(root, "ModelVariables")
+        index = {}
+        for i, s in enumerate(self.specs):
+            index[s.name] = i + 1
+            sv_attrib = {"name": s.name, "valueReference": str(i)}
+            if s.description:
+                sv_attrib["description"] = s.description
+            sv_attrib["causality"] = s.causality
+            sv_attrib["variability"] = s.variability
+            if s.causality == "output":
+                sv_attrib["initial"] = s.initial
+            sv = SubElement(mv, "ScalarVariable", sv_attrib)
+            t_attrib = {}
+            if s.unit:
+                t_attrib["unit"] = s.unit
+            if s.min is not None:
+                t_attrib["min"] = _fmt(s.min, s.type)
+            if s.max is not None:
+                t_attrib["max"] = _fmt(s.max, s.type)
+            if s.start is not None and not (s.causality == "output" and s.initial == "calculated"):
+                t_attrib["start"] = _fmt(s.start, s.type)
+            SubElement(sv, s.type, t_attrib)
+
+        ms = SubElement(root, "ModelStructure")
+        outs = [s for s in self.specs if s.causality == "output"]
+        if outs:
+            oe = SubElement(ms, "Outputs")
+            for s in outs:
+                SubElement(oe, "Unknown", {
+                    "index": str(index[s.name]),
+                    "dependencies": " ".join(str(index[d]) for d in s.depends),
+                })
+        calc = [s for s in outs if s.initial == "calculated"]
+        if calc:
+            ie = SubElement(ms, "InitialUnknowns")
+            for s in calc:
+                a = {"index": str(index[s.name])}
+                if s.init_depends is not None:
+                    a["dependencies"] = " ".join(str(index[d]) for d in s.init_depends)
+                SubElement(ie, "Unknown", a)
+        return root

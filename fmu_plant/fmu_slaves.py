@@ -1,0 +1,255 @@
+"""FMI 2.0 co-simulation slaves of the plant side: the two-link arm and the reference generator.
+
+Thin adapters over :class:`fmu_plant.arm.ArmSimulator` and
+:class:`fmu_plant.reference.SinusoidReference`; all FMI concerns live in
+``fmu_controller.fmi_adapter``. Variable names: see the README section "FMU variables".
+
+Timing (DESIGN.md "Discretisation and timing"): ``TwoLinkArm.do_step(t, h)`` integrates the arm
+over ``[t, t + h]`` with the torque input held and publishes ``x(t + h)``;
+``Reference.do_step(t, h)`` publishes ``x_d(t + h)``. Before the first step both publish their
+values at the start time (the arm its start state, the reference ``x_d(t0)``), computed from the
+parameters whenever the host reads them.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+if __package__ and "." in __package__:  # bundled inside an FMU as <unique>.fmu_plant
+    from ..fmu_controller.fmi_adapter import FmiAdapter, FmuFailure, Var, check_finite
+else:  # pragma: no cover - used when the project is installed
+    from fmu_controller.fmi_adapter import FmiAdapter, FmuFailure, Var, check_finite
+
+from .arm import ArmParams, ArmSimulator
+from .reference import SinusoidReference
+
+__all__ = ["Reference", "TwoLinkArm"]
+
+_X_NAMES = ("q[1]", "q[2]", "dq[1]", "dq[2]")
+_X0_NAMES = ("q0[1]", "q0[2]", "dq0[1]", "dq0[2]")
+
+
+class TwoLinkArm(FmiAdapter):
+    """Two-link arm of the paper (eqs 30-32) with mass variation and disturbance, RK4 sub-steps."""
+
+    fmu_description = (
+        "Two-link robot arm (point masses, absolute angles from the upward vertical) of the "
+        "IT2-AFSTC paper, eqs 30-32, with mass variation and disturbance torque; fixed-step RK4 "
+        "with internal sub-steps over each communication step"
+    )
+
+    def _variables(self) -> list[Var]:
+        p = ArmParams()
+        x0 = (1.2, 0.4, 0.0, 0.0)
+        init = {n: [n0] for n, n0 in zip(_X_NAMES, _X0_NAMES)}
+        out = [
+            Var("u[1]", "Real", "input", 0.0, unit="N.m", description="joint 1 torque"),
+            Var("u[2]", "Real", "input", 0.0, unit="N.m", description="joint 2 torque"),
+        ]
+        for name, unit, desc in (
+            ("q[1]", "rad", "joint 1 angle from the upward vertical"),
+            ("q[2]", "rad", "joint 2 angle from the upward vertical (absolute)"),
+            ("dq[1]", "rad/s", "joint 1 angular velocity"),
+            ("dq[2]", "rad/s", "joint 2 angular velocity"),
+        ):
+            out.append(Var(name, "Real", "output", initial="calculated", unit=unit,
+                           description=desc, init_depends=init[name]))
+        out += [
+            Var("m1", "Real", "parameter", p.m1, unit="kg", min=0.0,
+                description="nominal mass at the end of link 1 (> 0)"),
+            Var("m2", "Real", "parameter", p.m2, unit="kg", min=0.0,
+                description="nominal mass at the end of link 2 (> 0)"),
+            Var("l1", "Real", "parameter", p.l1, unit="m", min=0.0, description="link 1 length"),
+            Var("l2", "Real", "parameter", p.l2, unit="m", min=0.0, description="link 2 length"),
+            Var("g", "Real", "parameter", p.g, unit="m/s2", description="gravity acceleration"),
+            Var("mass_variation", "Boolean", "parameter", p.mass_variation,
+                description="m_i(t) = m_i + dm_i sin(mass_freq t) (paper section 5.2)"),
+            Var("dm1", "Real", "parameter", p.dm1, unit="kg",
+                description="mass variation amplitude of m1 (|dm1| < m1)"),
+            Var("dm2", "Real", "parameter", p.dm2, unit="kg",
+                description="mass variation amplitude of m2 (|dm2| < m2)"),
+            Var("mass_freq", "Real", "parameter", p.mass_freq, unit="rad/s",
+                description="angular frequency of the mass variation"),
+            Var("disturbance", "Boolean", "parameter", p.disturbance,
+                description="add d_i = d_amp_i sin(d_freq t) + d_vel_i sin(dq_i) + d_pos_i q_i"),
+            Var("d_amp[1]", "Real", "parameter", p.d_amp[0], unit="N.m",
+                description="disturbance amplitude, joint 1"),
+            Var("d_amp[2]", "Real", "parameter", p.d_amp[1], unit="N.m",
+                description="disturbance amplitude, joint 2"),
+            Var("d_freq", "Real", "parameter", p.d_freq, unit="rad/s",
+                description="disturbance angular frequency"),
+            Var("d_vel[1]", "Real", "parameter", p.d_vel[0], unit="N.m",
+                description="disturbance coefficient of sin(dq1)"),
+            Var("d_vel[2]", "Real", "parameter", p.d_vel[1], unit="N.m",
+                description="disturbance coefficient of sin(dq2)"),
+            Var("d_pos[1]", "Real", "parameter", p.d_pos[0],
+                description="disturbance coefficient of q1 (N.m/rad)"),
+            Var("d_pos[2]", "Real", "parameter", p.d_pos[1],
+                description="disturbance coefficient of q2 (N.m/rad)"),
+            Var("coriolis_paper", "Boolean", "parameter", p.coriolis == "paper",
+                description="true: Coriolis matrix as printed in the paper; "
+                            "false: the Lagrangian (energy-conserving) one"),
+            Var("substep", "Real", "parameter", 1e-4, unit="s", min=0.0,
+                description="largest internal RK4 step (> 0)"),
+        ]
+        for name, value, unit in zip(_X0_NAMES, x0, ("rad", "rad", "rad/s", "rad/s")):
+            out.append(Var(name, "Real", "parameter", value, unit=unit,
+                           description=f"initial value of {name[:-4]}{name[-3:]}"))
+        return out
+
+    def __init__(self, **kwargs: Any) -> None:
+        self.sim: ArmSimulator | None = None
+        super().__init__(**kwargs)
+        self._initial_outputs()
+
+    def _initial_outputs(self) -> None:
+        v = self.v
+        for n, n0 in zip(_X_NAMES, _X0_NAMES):
+            v[n] = v[n0]
+
+    def _params(self) -> ArmParams:
+        v = self.v
+        try:
+            return ArmParams(
+                m1=v["m1"], m2=v["m2"], l1=v["l1"], l2=v["l2"], g=v["g"],
+                mass_variation=v["mass_variation"], dm1=v["dm1"], dm2=v["dm2"],
+                mass_freq=v["mass_freq"], disturbance=v["disturbance"],
+                d_amp=(v["d_amp[1]"], v["d_amp[2]"]), d_freq=v["d_freq"],
+                d_vel=(v["d_vel[1]"], v["d_vel[2]"]), d_pos=(v["d_pos[1]"], v["d_pos[2]"]),
+                coriolis="paper" if v["coriolis_paper"] else "lagrange",
+            )
+        except ValueError as exc:
+            raise FmuFailure(f"parameter out of range: {exc}") from exc
+
+    def _make_sim(self) -> ArmSimulator:
+        v = self.v
+        for n in _X0_NAMES:
+            check_finite(f"parameter {n}", v[n])
+        sub = v["substep"]
+        if not (math.isfinite(sub) and sub > 0.0):
+            raise FmuFailure(f"parameter substep = {sub!r} is out of range: must be finite and > 0")
+        return ArmSimulator(self._params(), x0=[v[n] for n in _X0_NAMES], substep=sub,
+                            t0=self.start_time)
+
+    def _initialize(self) -> None:
+        self.sim = self._make_sim()
+        self._initial_outputs()
+
+    def _step(self, t: float, h: float) -> None:
+        v = self.v
+        u1 = v["u[1]"]
+        u2 = v["u[2]"]
+        if not math.isfinite(u1):
+            raise FmuFailure(f"input u[1] = {u1!r} is not finite")
+        if not math.isfinite(u2):
+            raise FmuFailure(f"input u[2] = {u2!r} is not finite")
+        x = self.sim.advance(t, h, (u1, u2)).tolist()
+        for i, n in enumerate(_X_NAMES):
+            if not math.isfinite(x[i]):
+                raise FmuFailure(f"the arm state diverged: {n} = {x[i]!r} at t = {t + h!r}")
+            v[n] = x[i]
+
+    def _model_state(self) -> Any:
+        return None if self.sim is None else self.sim.get_state()
+
+    def _restore_model_state(self, state: Any) -> None:
+        if state is None:
+            self.sim = None
+            return
+        self.sim = self._make_sim()
+        self.sim.set_state(state)
+
+
+_REF_OUT = (
+    ("q_ref", "rad", "reference angle"),
+    ("dq_ref", "rad/s", "reference angular velocity"),
+    ("ddq_ref", "rad/s2", "reference angular acceleration"),
+)
+
+
+class Reference(FmiAdapter):
+    """Sinusoidal joint reference q_d,i = offset_i + amplitude_i sin(omega_i t + phase_i)."""
+
+    fmu_description = (
+        "Sinusoidal reference trajectory and its first two derivatives per joint, "
+        "q_d,i = offset_i + amplitude_i sin(omega_i t + phase_i); paper: q_d = [sin t, cos t]"
+    )
+    p = 2
+
+    def _variables(self) -> list[Var]:
+        ref = SinusoidReference()
+        p = self.p
+        params = []
+        for attr, unit, desc in (
+            ("amplitude", "rad", "amplitude"),
+            ("omega", "rad/s", "angular frequency"),
+            ("phase", "rad", "phase"),
+            ("offset", "rad", "offset"),
+        ):
+            for i in range(p):
+                params.append(Var(f"{attr}[{i + 1}]", "Real", "parameter",
+                                  getattr(ref, attr)[i], unit=unit,
+                                  description=f"reference {desc}, joint {i + 1}"))
+        outs = []
+        for base, unit, desc in _REF_OUT:
+            for i in range(p):
+                deps = [f"{a}[{i + 1}]" for a in ("amplitude", "omega", "phase", "offset")]
+                outs.append(Var(f"{base}[{i + 1}]", "Real", "output", initial="calculated",
+                                unit=unit, description=f"{desc}, joint {i + 1}",
+                                init_depends=deps))
+        return outs + params
+
+    def __init__(self, **kwargs: Any) -> None:
+        self.ref: SinusoidReference | None = None
+        super().__init__(**kwargs)
+        self._initial_outputs()
+
+    def _make_ref(self) -> SinusoidReference:
+        v = self.v
+        p = self.p
+        vals = {}
+        for attr in ("amplitude", "omega", "phase", "offset"):
+            vals[attr] = [check_finite(f"parameter {attr}[{i + 1}]", v[f"{attr}[{i + 1}]"])
+                          for i in range(p)]
+        return SinusoidReference(**vals)
+
+    def _publish(self, t: float) -> None:
+        r = self.ref.evaluate(t).tolist()
+        v = self.v
+        p = self.p
+        for j, (base, _, _) in enumerate(_REF_OUT):
+            for i in range(p):
+                v[f"{base}[{i + 1}]"] = r[j * p + i]
+
+    def _initial_outputs(self) -> None:
+        self.ref = self._make_ref()
+        self._publish(self.start_time)
+
+    def _initialize(self) -> None:
+        self._initial_outputs()
+
+    def _step(self, t: float, h: float) -> None:
+        self._publish(self._end_time(t, h))
+
+    def _end_time(self, t: float, h: float) -> float:
+        """End of the step ``[t, t + h]`` as the master computes its next point.
+
+        DESIGN.md: ``t_k = t0 + k h`` is computed, never accumulated. When ``t`` lies on that
+        grid exactly, the end of the step is ``t0 + (k + 1) h``, which can differ from the
+        floating-point ``t + h`` by one ulp; publishing x_d at the master's own ``t_(k+1)``
+        keeps the FMU loop bit-identical to the in-process loop. Off the grid (variable steps):
+        ``t + h``.
+        """
+        t0 = self.start_time
+        k = round((t - t0) / h)
+        if k >= 0 and t0 + k * h == t:
+            return t0 + (k + 1) * h
+        return t + h
+
+    def _restore_model_state(self, state: Any) -> None:
+        # The reference has no internal state: rebuild it from the restored parameters.
+        try:
+            self.ref = self._make_ref()
+        except FmuFailure:
+            self.ref = None

@@ -1,0 +1,577 @@
+"""FMU scenarios run in subprocesses by the tests: ``python _fmu_scenarios.py NAME FMU_DIR ...``.
+
+Each scenario prints one line ``RESULT <json>``. The hosts are plain fmpy ``FMU2Slave`` loops
+(and libcosimpy for ``libcosim``); nothing here imports the FMUs' code except the in-process
+reference computations, which use the project's own packages.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+from ctypes import byref
+from pathlib import Path
+
+H = 1e-3
+ARM_X = ["q[1]", "q[2]", "dq[1]", "dq[2]"]
+ARM_REF = ["q_ref[1]", "q_ref[2]", "dq_ref[1]", "dq_ref[2]", "ddq_ref[1]", "ddq_ref[2]"]
+U = ["u[1]", "u[2]"]
+CTRL_OUT = ["u[1]", "u[2]", "s[1]", "s[2]", "e[1]", "e[2]", "gain_a[1]", "gain_a[2]",
+            "gain_b[1]", "gain_b[2]", "sigma_min_G"]
+
+
+class Host:
+    """One fmpy FMU2Slave instance with a capturing logger."""
+
+    _extracted: dict[str, str] = {}
+
+    def __init__(self, fmu_dir: str, name: str, instance: str = "inst", logging: bool = True):
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import (
+            FMU2Slave,
+            calloc,
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+            free,
+        )
+        from fmpy.logging import addLoggerProxy
+
+        path = str(Path(fmu_dir) / f"{name}.fmu")
+        self.md = read_model_description(path)
+        if path not in Host._extracted:
+            Host._extracted[path] = extract(path)
+        self.unzip = Host._extracted[path]
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.types = {v.name: v.type for v in self.md.modelVariables}
+        self.messages: list[tuple[int, str, str]] = []
+
+        def logger(env, inst, status, category, message):
+            self.messages.append((int(status), (category or b"").decode(),
+                                  (message or b"").decode()))
+            if os.environ.get("FMU_SCENARIO_ECHO"):
+                print("LOG", int(status), (message or b"").decode(), file=sys.stderr)
+
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(logger)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(byref(cb))
+        self._cb = cb
+        self._logger = logger
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzip,
+                             modelIdentifier=self.md.coSimulation.modelIdentifier,
+                             instanceName=instance)
+        self.logging = logging
+        self.fmu.instantiate(callbacks=cb, loggingOn=logging)
+
+    def init(self, params: dict | None = None, t0: float = 0.0) -> None:
+        self.fmu.setupExperiment(startTime=t0)
+        self.fmu.enterInitializationMode()
+        for name, value in (params or {}).items():
+            self.set(name, value)
+        self.fmu.exitInitializationMode()
+
+    def set(self, name: str, value) -> None:
+        t = self.types[name]
+        if t == "Real":
+            self.fmu.setReal([self.vr[name]], [float(value)])
+        elif t == "Boolean":
+            self.fmu.setBoolean([self.vr[name]], [bool(value)])
+        else:
+            self.fmu.setInteger([self.vr[name]], [int(value)])
+
+    def set_reals(self, names, values) -> None:
+        self.fmu.setReal([self.vr[n] for n in names], [float(v) for v in values])
+
+    def get_reals(self, names) -> list[float]:
+        return self.fmu.getReal([self.vr[n] for n in names])
+
+    def outputs(self) -> list:
+        reals = [v.name for v in self.md.modelVariables
+                 if v.causality == "output" and v.type == "Real"]
+        ints = [v.name for v in self.md.modelVariables
+                if v.causality == "output" and v.type == "Integer"]
+        out = self.get_reals(reals)
+        if ints:
+            out += self.fmu.getInteger([self.vr[n] for n in ints])
+        return out
+
+    def step(self, t: float, h: float = H) -> int:
+        """doStep; return the FMI status (0 ok, 2 discard, ...)."""
+        from fmpy.fmi1 import FMICallException
+
+        try:
+            self.fmu.doStep(t, h)
+            return 0
+        except FMICallException as exc:
+            return exc.status
+
+    def free(self) -> None:
+        self.fmu.terminate()
+        self.fmu.fmi2FreeInstance(self.fmu.component)
+
+
+def result(**kw) -> None:
+    print("RESULT " + json.dumps(kw), flush=True)
+
+
+def ctrl_inputs(k: int) -> list[float]:
+    """A deterministic, smooth input sequence for the controller tests."""
+    t = k * H
+    x = [1.2 * math.cos(t), 0.4 + 0.3 * math.sin(2 * t), -1.2 * math.sin(t), 0.6 * math.cos(2 * t)]
+    r = [math.sin(t), math.cos(t), math.cos(t), -math.sin(t), -math.sin(t), -math.cos(t)]
+    return x + r
+
+
+# ----------------------------------------------------------------------------- closed loops
+def fmpy_loop(fmu_dir: str, ctrl_name: str, n_steps: int, jacobi: bool, params=None):
+    """Paper loop under plain fmpy; rows k hold x(t_k), x_d(t_k), u_k (Gauss-Seidel) or the
+    values exchanged at t_k (Jacobi: the plant gets u_(k-1))."""
+    c = Host(fmu_dir, ctrl_name, "Controller", logging=False)
+    p = Host(fmu_dir, "TwoLinkArm", "Arm", logging=False)
+    r = Host(fmu_dir, "Reference", "Reference", logging=False)
+    c.init()
+    p.init({"coriolis_paper": True, **(params or {})})
+    r.init()
+    rows = []
+    u_prev = c.get_reals(U)
+    for k in range(n_steps):
+        t = k * H
+        x = p.get_reals(ARM_X)
+        xd = r.get_reals(ARM_REF)
+        if jacobi:
+            u_prev = c.get_reals(U)
+        c.set_reals(ARM_X + ARM_REF, x + xd)
+        if jacobi:
+            p.set_reals(U, u_prev)
+            assert c.step(t) == 0 and p.step(t) == 0 and r.step(t) == 0
+            u = c.get_reals(U)
+        else:
+            assert c.step(t) == 0
+            u = c.get_reals(U)
+            p.set_reals(U, u)
+            assert p.step(t) == 0
+            assert r.step(t) == 0
+        rows.append(x + xd[:2] + u + c.get_reals(["s[1]", "s[2]"]))
+    for h in (c, p, r):
+        h.free()
+    return rows
+
+
+def direct_loop(ctrl_config: str, n_steps: int):
+    """The same loop over the project's objects in this process (no FMI)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from fmu_controller.controllers import make_controller, paper_config
+    from fmu_plant.arm import ArmParams, ArmSimulator
+    from fmu_plant.reference import SinusoidReference
+
+    ctrl = make_controller(paper_config(ctrl_config))
+    sim = ArmSimulator(ArmParams(coriolis="paper"), x0=(1.2, 0.4, 0.0, 0.0), substep=1e-4)
+    ref = SinusoidReference()
+    rows = []
+    for k in range(n_steps):
+        t = k * H
+        x = sim.x
+        xd = ref.evaluate(t)
+        u = ctrl.step(t, x, xd)
+        rows.append([*x.tolist(), *xd[:2].tolist(), *u.tolist(), *ctrl.s.tolist()])
+        sim.advance(t, H, u)
+    return rows, "direct loop over Controller/ArmSimulator"
+
+
+def inprocess_rows(ctrl_config: str, n_steps: int):
+    """cosim.inprocess.run_closed_loop if available, else :func:`direct_loop`."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    try:
+        import numpy as np
+
+        from cosim.inprocess import run_closed_loop
+        from fmu_controller.controllers import paper_config
+        from fmu_plant.arm import ArmParams
+
+        traj = run_closed_loop(paper_config(ctrl_config), arm_params=ArmParams(coriolis="paper"),
+                               h=H, t_end=n_steps * H)
+        cols = []
+        for names in (("q", 2), ("dq", 2), ("q_ref", 2), ("u", 2), ("s", 2)):
+            arr = np.asarray(getattr(traj, names[0]))
+            cols.append(arr[:n_steps].reshape(n_steps, -1))
+        rows = np.hstack(cols).tolist()
+        if len(rows) != n_steps:
+            raise ValueError("trajectory length")
+        return rows, "cosim.inprocess.run_closed_loop"
+    except Exception as exc:  # noqa: BLE001 - fall back on the direct loop
+        rows, label = direct_loop(ctrl_config, n_steps)
+        return rows, f"{label} (run_closed_loop unavailable: {type(exc).__name__}: {exc})"
+
+
+def max_diff(a, b) -> float:
+    m = 0.0
+    for ra, rb in zip(a, b):
+        for x, y in zip(ra, rb):
+            m = max(m, abs(x - y))
+    return m
+
+
+def sc_closed_loop(fmu_dir: str, ctrl_name: str = "IT2AFSTC", config: str = "IT2-AFSTC",
+                   n: str = "2000") -> None:
+    n_steps = int(n)
+    a = fmpy_loop(fmu_dir, ctrl_name, n_steps, jacobi=False)
+    b, label = inprocess_rows(config, n_steps)
+    finite = all(math.isfinite(v) for row in a for v in row)
+    result(max_diff=max_diff(a, b), reference=label, rows=len(a), finite=finite,
+           last=a[-1])
+
+
+def libcosim_loop(fmu_dir: str, ctrl_name: str, n_steps: int):
+    """The paper loop under libcosimpy (its fixed-step algorithm is Jacobi)."""
+    from fmpy import read_model_description
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    md = {k: read_model_description(str(Path(fmu_dir) / f"{n}.fmu"))
+          for k, n in (("c", ctrl_name), ("p", "TwoLinkArm"), ("r", "Reference"))}
+    vr = {k: {v.name: v.valueReference for v in m.modelVariables} for k, m in md.items()}
+    ex = CosimExecution.from_step_size(step_size=int(round(H * 1e9)))
+    idx = {}
+    for k, n, inst in (("c", ctrl_name, "Controller"), ("p", "TwoLinkArm", "Arm"),
+                       ("r", "Reference", "Reference")):
+        idx[k] = ex.add_local_slave(CosimLocalSlave(fmu_path=str(Path(fmu_dir) / f"{n}.fmu"),
+                                                    instance_name=inst))
+    ex.boolean_initial_value(idx["p"], vr["p"]["coriolis_paper"], True)
+    for name in ARM_X:
+        ex.connect_real_variables(idx["p"], vr["p"][name], idx["c"], vr["c"][name])
+    for name in ARM_REF:
+        ex.connect_real_variables(idx["r"], vr["r"][name], idx["c"], vr["c"][name])
+    for name in U:
+        ex.connect_real_variables(idx["c"], vr["c"][name], idx["p"], vr["p"][name])
+    obs = CosimObserver.create_last_value()
+    ex.add_observer(obs)
+    rows = []
+
+    def snapshot():
+        x = obs.last_real_values(idx["p"], [vr["p"][n] for n in ARM_X])
+        xd = obs.last_real_values(idx["r"], [vr["r"][n] for n in ARM_REF])
+        u = obs.last_real_values(idx["c"], [vr["c"][n] for n in U])
+        s = obs.last_real_values(idx["c"], [vr["c"][n] for n in ("s[1]", "s[2]")])
+        return list(x), list(xd), list(u), list(s)
+
+    ok = True
+    for _k in range(n_steps):
+        ok = ex.step() and ok
+        x, xd, u, s = snapshot()
+        rows.append(x + xd[:2] + u + s)  # values at t_(k+1) (x, x_d) and u_k, s_k
+    ex.stop()
+    return rows, ok
+
+
+def fmpy_jacobi_rows(fmu_dir: str, ctrl_name: str, n_steps: int):
+    """Plain fmpy Jacobi loop, recorded like the libcosim observer (after each step)."""
+    c = Host(fmu_dir, ctrl_name, "Controller", logging=False)
+    p = Host(fmu_dir, "TwoLinkArm", "Arm", logging=False)
+    r = Host(fmu_dir, "Reference", "Reference", logging=False)
+    c.init()
+    p.init({"coriolis_paper": True})
+    r.init()
+    rows = []
+    for k in range(n_steps):
+        t = k * H
+        x = p.get_reals(ARM_X)
+        xd = r.get_reals(ARM_REF)
+        u_prev = c.get_reals(U)
+        c.set_reals(ARM_X + ARM_REF, x + xd)
+        p.set_reals(U, u_prev)
+        assert c.step(t) == 0 and p.step(t) == 0 and r.step(t) == 0
+        rows.append(p.get_reals(ARM_X) + r.get_reals(ARM_REF)[:2] + c.get_reals(U)
+                    + c.get_reals(["s[1]", "s[2]"]))
+    for h in (c, p, r):
+        h.free()
+    return rows
+
+
+def sc_libcosim(fmu_dir: str, ctrl_name: str = "IT2AFSTC", n: str = "2000") -> None:
+    n_steps = int(n)
+    a, ok = libcosim_loop(fmu_dir, ctrl_name, n_steps)
+    b = fmpy_jacobi_rows(fmu_dir, ctrl_name, n_steps)
+    gs = fmpy_loop(fmu_dir, ctrl_name, n_steps, jacobi=False)
+    # Jacobi vs Gauss-Seidel: the delay of one sample on u, measured (not a test tolerance).
+    gs_x_next = [row[:4] for row in gs[1:]]
+    jac_x = [row[:4] for row in b[:-1]]
+    result(max_diff=max_diff(a, b), ok=ok, rows=len(a),
+           jacobi_vs_gauss_seidel_x=max_diff(jac_x, gs_x_next))
+
+
+# ----------------------------------------------------------------------------- state
+def _drive(host: Host, kind: str, k0: int, n_steps: int) -> list:
+    out = []
+    for k in range(k0, k0 + n_steps):
+        if kind == "controller":
+            host.set_reals(ARM_X + ARM_REF, ctrl_inputs(k))
+        elif kind == "plant":
+            host.set_reals(U, [3.0 * math.sin(k * H * 3), -2.0 * math.cos(k * H * 2)])
+        assert host.step(k * H) == 0, host.messages
+        out.append(host.outputs())
+    return out
+
+
+def sc_state(fmu_dir: str, name: str, kind: str) -> None:
+    a = Host(fmu_dir, name, "A")
+    a.init()
+    first = _drive(a, kind, 0, 60)
+    s0 = a.fmu.getFMUstate()
+    y1 = _drive(a, kind, 60, 40)
+    a.fmu.setFMUstate(s0)
+    y2 = _drive(a, kind, 60, 40)
+    a.fmu.setFMUstate(s0)
+    y3 = _drive(a, kind, 60, 40)
+    blob = a.fmu.serializeFMUstate(s0)
+    b = Host(fmu_dir, name, "B")
+    b.init()
+    _drive(b, kind, 0, 5)  # B is elsewhere: the deserialised state must override everything
+    sb = b.fmu.deSerializeFMUstate(blob)
+    b.fmu.setFMUstate(sb)
+    y4 = _drive(b, kind, 60, 40)
+    b.fmu.freeFMUstate(sb)
+    a.fmu.freeFMUstate(s0)
+    # fmi2Reset returns to the freshly instantiated state
+    a.fmu.reset()
+    a.init()
+    y5 = _drive(a, kind, 0, 100)
+    c = Host(fmu_dir, name, "C")
+    c.init()
+    y6 = _drive(c, kind, 0, 100)
+    # state saved before initialization, restored after some steps
+    d = Host(fmu_dir, name, "D")
+    s_inst = d.fmu.getFMUstate()
+    d.init()
+    _drive(d, kind, 0, 10)
+    d.fmu.setFMUstate(s_inst)
+    d.init()
+    y7 = _drive(d, kind, 0, 100)
+    for h in (a, b, c, d):
+        h.free()
+    result(
+        restore_equal=y1 == y2,
+        restore_again_equal=y1 == y3,
+        deserialized_equal=y1 == y4,
+        reset_equal_fresh=y5 == y6,
+        reset_equal_first=y5[:60] == first and y5[60:] == y1,
+        before_init_state_equal=y7 == y6,
+        changed=y1[0] != y1[-1],
+        state_bytes=len(blob),
+    )
+
+
+# ----------------------------------------------------------------------------- bad inputs
+def sc_bad(fmu_dir: str) -> None:
+    out = {}
+
+    def ctrl_case(label, params=None, override=None, k_bad=3):
+        h = Host(fmu_dir, "IT2AFSTC", label)
+        h.init(params)
+        statuses = []
+        for k in range(6):
+            vals = ctrl_inputs(k)
+            names = ARM_X + ARM_REF
+            h.set_reals(names, vals)
+            if override and k == k_bad:
+                for n, v in override.items():
+                    h.set(n, v)
+            statuses.append(h.step(k * H))
+        out[label] = {"statuses": statuses, "messages": [m[2] for m in h.messages],
+                      "log_status": [m[0] for m in h.messages], "u": h.get_reals(U)}
+        h.free()
+
+    ctrl_case("nan_q1", override={"q[1]": float("nan")})
+    ctrl_case("inf_dqref2", override={"dq_ref[2]": float("inf")})
+    ctrl_case("neg_gamma", params={"gamma_f[1]": -1.0})
+    ctrl_case("zero_lambda", params={"lambda[2]": 0.0})
+    ctrl_case("neg_range", params={"q_range": -0.5})
+    ctrl_case("huge_q", override={"q[1]": 1e308, "dq[1]": -1e308})
+    # plant
+    h = Host(fmu_dir, "TwoLinkArm", "arm_nan")
+    h.init()
+    st = []
+    for k in range(4):
+        h.set_reals(U, [float("nan") if k == 1 else 0.0, 0.0])
+        st.append(h.step(k * H))
+    out["arm_nan_u"] = {"statuses": st, "messages": [m[2] for m in h.messages]}
+    h.free()
+    h = Host(fmu_dir, "TwoLinkArm", "arm_m1")
+    h.init({"m1": -2.0})
+    st = [h.step(0.0), h.step(H)]
+    out["arm_neg_m1"] = {"statuses": st, "messages": [m[2] for m in h.messages],
+                         "q": h.get_reals(ARM_X)}
+    h.free()
+    # a wrong-typed access never raises into the host
+    h = Host(fmu_dir, "IT2AFSTC", "wrongtype")
+    h.init()
+    h.fmu.setInteger([h.vr["q[1]"]], [3])
+    st = [h.step(0.0)]
+    out["wrong_type"] = {"statuses": st, "messages": [m[2] for m in h.messages]}
+    h.free()
+    # logging off: the message still reaches stderr (checked by the test)
+    h = Host(fmu_dir, "IT2AFSTC", "quiet", logging=False)
+    h.init({"gamma_g[1,2]": -3.0})
+    out["quiet"] = {"statuses": [h.step(0.0)]}
+    h.free()
+    result(**out)
+
+
+# ----------------------------------------------------------------------------- independence
+def sc_multi(fmu_dir: str) -> None:
+    n_steps = 300
+    # two instances of the same FMU with different parameters, interleaved, plus other FMUs
+    a = Host(fmu_dir, "IT2AFSTC", "A", logging=False)
+    b = Host(fmu_dir, "IT2AFSTC", "B", logging=False)
+    f = Host(fmu_dir, "FSTC", "F", logging=False)
+    m = Host(fmu_dir, "FSMC", "M", logging=False)
+    a.init()
+    b.init({"lambda[1]": 3.0, "gamma_f[2]": 50.0})
+    f.init()
+    m.init()
+    ya, yb, yf, ym = [], [], [], []
+    for k in range(n_steps):
+        for h, y in ((a, ya), (b, yb), (f, yf), (m, ym)):
+            h.set_reals(ARM_X + ARM_REF, ctrl_inputs(k))
+            assert h.step(k * H) == 0
+            y.append(h.outputs())
+    for h in (a, b, f, m):
+        h.free()
+
+    def alone(name, params=None):
+        h = Host(fmu_dir, name, "alone", logging=False)
+        h.init(params)
+        y = []
+        for k in range(n_steps):
+            h.set_reals(ARM_X + ARM_REF, ctrl_inputs(k))
+            assert h.step(k * H) == 0
+            y.append(h.outputs())
+        h.free()
+        return y
+
+    pk = sorted(mn for mn in sys.modules if mn.count(".") == 0 and "_" in mn
+                and mn.split("_")[0] in ("IT2AFSTC", "FSTC", "FSMC"))
+    result(a_equal=ya == alone("IT2AFSTC"),
+           b_equal=yb == alone("IT2AFSTC", {"lambda[1]": 3.0, "gamma_f[2]": 50.0}),
+           f_equal=yf == alone("FSTC"), m_equal=ym == alone("FSMC"),
+           a_differs_from_b=ya != yb, packages=pk)
+
+
+# ----------------------------------------------------------------------------- leak
+def _rss_kb() -> float:
+    with open("/proc/self/statm") as fh:
+        return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1024.0
+
+
+def sc_leak(fmu_dir: str, name: str = "IT2AFSTC", cycles: str = "500") -> None:
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    path = str(Path(fmu_dir) / f"{name}.fmu")
+    md = read_model_description(path)
+    d = extract(path)
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=d,
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="leak")
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+
+    def cycle():
+        fmu.instantiate()
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        fmu.setReal([vr[n] for n in ARM_X + ARM_REF], ctrl_inputs(1))
+        fmu.doStep(0.0, H)
+        fmu.terminate()
+        fmu.fmi2FreeInstance(fmu.component)
+
+    for _ in range(20):
+        cycle()
+    r0 = _rss_kb()
+    n = int(cycles)
+    for _ in range(n):
+        cycle()
+    r1 = _rss_kb()
+    import sys as _sys
+
+    result(rss_start_kb=r0, rss_end_kb=r1, growth_kb=r1 - r0, per_cycle_kb=(r1 - r0) / n,
+           cycles=n, sys_path_len=len(_sys.path))
+
+
+SCENARIOS = {
+    "closed_loop": sc_closed_loop,
+    "libcosim": sc_libcosim,
+    "state": sc_state,
+    "bad": sc_bad,
+    "multi": sc_multi,
+    "leak": sc_leak,
+}
+
+
+
+# ----------------------------------------------------------------------------- generic + const
+def sc_generic(fmu_dir: str, name: str = "PendulumIT2AFSTC", toml: str = "",
+               n: str = "1000") -> None:
+    """Generic TOML controller FMU on a pendulum vs the same Controller object in-process."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    import numpy as np
+    import tomllib
+
+    from fmu_controller.controllers import config_from_dict, make_controller
+
+    with open(toml, "rb") as fh:
+        conf = tomllib.load(fh)
+    names = conf["fmu"]["variables"]
+    c = Host(fmu_dir, name, "G", logging=False)
+    c.init()
+    ctrl = make_controller(config_from_dict(dict(conf["controller"])))
+
+    def pend(x, tau):  # m = 1, l = 0.5, b = 0.1, g = 9.8; explicit Euler with 10 sub-steps
+        th, w = x
+        for _ in range(10):
+            acc = (tau - 0.1 * w - 9.8 * 0.5 * math.sin(th)) / 0.25
+            th, w = th + 1e-4 * w, w + 1e-4 * acc
+        return [th, w]
+
+    xa = [0.5, 0.0]
+    xb = [0.5, 0.0]
+    diff = 0.0
+    for k in range(int(n)):
+        t = k * H
+        ref = [0.3 * math.sin(t), 0.3 * math.cos(t), -0.3 * math.sin(t)]
+        c.set_reals(names["state"] + names["reference"], xa + ref)
+        assert c.step(t) == 0
+        ua = c.get_reals(names["control"])
+        ub = ctrl.step(t, np.array(xb), np.array(ref)).tolist()
+        diff = max(diff, abs(ua[0] - ub[0]))
+        xa = pend(xa, ua[0])
+        xb = pend(xb, ub[0])
+    err = abs(xa[0] - 0.3 * math.sin(int(n) * H))
+    c.free()
+    result(max_diff=diff, final_error=err)
+
+
+def sc_const(fmu_dir: str, name: str, n: str, *pairs: str) -> None:
+    """Constant inputs (vr=value) for n steps, then the listed output vrs (C host twin)."""
+    h = Host(fmu_dir, name, "c_host", logging=False)
+    h.init()
+    ins = [p.split("=") for p in pairs if "=" in p]
+    outs = [int(p) for p in pairs if "=" not in p]
+    st = 0
+    for k in range(int(n)):
+        h.fmu.setReal([int(a) for a, _ in ins], [float(b) for _, b in ins])
+        st = h.step(k * H)
+        if st:
+            break
+    result(status=st, outputs=h.fmu.getReal(outs))
+
+
+SCENARIOS.update(generic=sc_generic, const=sc_const)
+
+
+if __name__ == "__main__":
+    SCENARIOS[sys.argv[1]](*sys.argv[2:])

@@ -1,0 +1,92 @@
+"""FMUs under fmpy and libcosimpy (each scenario in a subprocess): closed loop, state, bad input,
+independence of instances, instantiate/free leak."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from _fmu_support import EXAMPLE_TOML, GENERIC_NAME, run_scenario
+
+pytestmark = pytest.mark.fmu
+
+
+def test_closed_loop_fmpy_equals_in_process():
+    r = run_scenario("closed_loop", "IT2AFSTC", "IT2-AFSTC", "2000")
+    assert r["rows"] == 2000 and r["finite"], r
+    assert r["max_diff"] <= 1e-12, r
+
+
+@pytest.mark.parametrize("name", ["FSTC", "FSMC"])
+def test_baseline_closed_loops_equal_in_process(name):
+    r = run_scenario("closed_loop", name, name, "500")
+    assert r["max_diff"] <= 1e-12, r
+
+
+def test_libcosim_jacobi_equals_fmpy_jacobi():
+    r = run_scenario("libcosim", "IT2AFSTC", "2000")
+    assert r["ok"] and r["rows"] == 2000, r
+    assert r["max_diff"] <= 1e-9, r
+    # the Jacobi delay of one sample on u is real and visible (documented, not hidden)
+    assert r["jacobi_vs_gauss_seidel_x"] > 1e-6, r
+
+
+@pytest.mark.parametrize("name,kind", [("IT2AFSTC", "controller"), ("FSTC", "controller"),
+                                       ("FSMC", "controller"), ("TwoLinkArm", "plant"),
+                                       ("Reference", "reference")])
+def test_fmu_state_save_restore_serialize_reset(name, kind):
+    r = run_scenario("state", name, kind)
+    for key in ("restore_equal", "restore_again_equal", "deserialized_equal",
+                "reset_equal_fresh", "reset_equal_first", "before_init_state_equal", "changed"):
+        assert r[key] is True, (key, r)
+
+
+def test_bad_inputs_discard_latch_and_log():
+    r = run_scenario("bad")
+    nan = r["nan_q1"]
+    assert nan["statuses"] == [0, 0, 0, 2, 2, 2]
+    assert "input q[1] = nan is not finite" in nan["messages"][0]
+    assert all(s == 2 for s in nan["log_status"])  # logged with status fmi2Discard
+    assert "refused" in nan["messages"][1] and "q[1] = nan" in nan["messages"][1]
+    assert all(math.isfinite(u) for u in nan["u"])  # outputs keep their last good values
+    inf = r["inf_dqref2"]
+    assert inf["statuses"][3:] == [2, 2, 2] and "dq_ref[2] = inf" in inf["messages"][0]
+    neg = r["neg_gamma"]
+    assert neg["statuses"] == [2] * 6
+    assert "gamma_f[1] = -1.0 is out of range" in neg["messages"][0]
+    lam = r["zero_lambda"]
+    assert lam["statuses"] == [2] * 6 and "lambda[2] = 0.0 is out of range" in lam["messages"][0]
+    assert "q_range = -0.5" in r["neg_range"]["messages"][0]
+    huge = r["huge_q"]  # a failing computation inside the controller
+    assert huge["statuses"] == [0, 0, 0, 2, 2, 2] and "not finite" in huge["messages"][0]
+    arm = r["arm_nan_u"]
+    assert arm["statuses"] == [0, 2, 2, 2] and "input u[1] = nan" in arm["messages"][0]
+    m1 = r["arm_neg_m1"]
+    assert m1["statuses"] == [2, 2] and "m1 must be > 0" in m1["messages"][0]
+    assert r["wrong_type"]["statuses"] == [2]
+    assert "not a Integer variable" in r["wrong_type"]["messages"][0]
+    # with logging off the message still reaches stderr
+    assert r["quiet"]["statuses"] == [2]
+    assert "gamma_g[1,2] = -3.0 is out of range" in r["stderr"]
+    assert r["returncode"] == 0
+
+
+def test_instances_are_independent():
+    r = run_scenario("multi")
+    assert r["a_equal"] and r["b_equal"] and r["f_equal"] and r["m_equal"], r
+    assert r["a_differs_from_b"], r
+    assert len([p for p in r["packages"] if not p.endswith("_slave")]) == 3, r
+
+
+def test_generic_toml_controller_fmu_equals_in_process():
+    r = run_scenario("generic", GENERIC_NAME, str(EXAMPLE_TOML), "1000")
+    assert r["max_diff"] == 0.0, r
+    assert r["final_error"] < 0.05, r  # it tracks
+
+
+def test_instantiate_free_leak_is_bounded():
+    r = run_scenario("leak", "IT2AFSTC", "500")
+    print(f"RSS growth over {r['cycles']} instantiate/free cycles: {r['growth_kb']:.0f} kB "
+          f"({r['per_cycle_kb']:.1f} kB per cycle)")
+    assert r["per_cycle_kb"] < 64.0, r  # generous: pythonfmu itself leaks ~10 kB per cycle
+    assert r["sys_path_len"] < 50, r  # the adapter drops pythonfmu's repeated sys.path entries

@@ -1,0 +1,111 @@
+"""The paper loop (real FMUs from build_fmus.py) under this master: Gauss-Seidel equals the
+in-process loop; libcosim (Jacobi) on the same SSP equals this master's Jacobi mode; the
+delay a Jacobi host adds, measured."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from bench.master_cases import build_paper_fmus, paper_ssp, reference_loop, run_libcosim
+from cosim.master import Master
+from cosim.results import sample_aligned
+
+T_END = 2.0
+H = 1e-3
+X = ["Arm.q[1]", "Arm.q[2]", "Arm.dq[1]", "Arm.dq[2]"]
+U = ["Controller.u[1]", "Controller.u[2]"]
+
+
+@pytest.fixture(scope="module")
+def ssp(tmp_path_factory):
+    d = tmp_path_factory.mktemp("paper")
+    build_paper_fmus(d / "fmus")
+    return paper_ssp(d, "IT2-AFSTC")
+
+
+@pytest.fixture(scope="module")
+def gs(ssp):
+    r = Master(ssp, step=H, algorithm="gauss-seidel").run(stop_time=T_END)
+    assert r.ok, r.error
+    return r
+
+
+@pytest.fixture(scope="module")
+def jacobi(ssp):
+    r = Master(ssp, step=H, algorithm="jacobi").run(stop_time=T_END)
+    assert r.ok, r.error
+    return r
+
+
+def test_paper_order_is_controller_arm_reference(ssp):
+    assert Master(ssp, step=H).order == ("Controller", "Arm", "Reference")
+
+
+def test_gauss_seidel_equals_the_in_process_loop(gs):
+    ref = reference_loop("IT2-AFSTC", H, T_END, coriolis="paper")
+    a = sample_aligned(gs.data)  # row k: x(t_k), x_d(t_k), u_k
+    n = len(a)
+    x = np.column_stack([a[v] for v in X])
+    u = np.column_stack([a[v] for v in U])
+    np.testing.assert_allclose(x, ref["x"][:n], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(u, ref["u"][:n], rtol=0, atol=1e-12)
+    qd = np.column_stack([a["Reference.q_ref[1]"], a["Reference.q_ref[2]"]])
+    np.testing.assert_allclose(qd, ref["ref"][:n, :2], rtol=0, atol=1e-12)
+
+
+def _inprocess_columns(traj):
+    """x (N,4) and u (N,2) from cosim.inprocess's Trajectory."""
+    for xs, us in (("x", "u"), ("state", "u")):
+        if hasattr(traj, xs) and hasattr(traj, us):
+            return np.asarray(getattr(traj, xs)), np.asarray(getattr(traj, us))
+    if hasattr(traj, "q") and hasattr(traj, "dq"):
+        return np.column_stack([np.asarray(traj.q), np.asarray(traj.dq)]), np.asarray(traj.u)
+    raise AssertionError(f"unknown Trajectory layout: {sorted(vars(traj))}")
+
+
+def test_gauss_seidel_equals_cosim_inprocess(gs):
+    from cosim.inprocess import run_closed_loop
+    from fmu_controller.controllers import paper_config
+    from fmu_plant.arm import ArmParams
+
+    traj = run_closed_loop(paper_config("IT2-AFSTC"), arm_params=ArmParams(coriolis="paper"),
+                           h=H, t_end=T_END)
+    x, u = _inprocess_columns(traj)
+    a = sample_aligned(gs.data)
+    n = min(len(a), len(x))
+    np.testing.assert_allclose(np.column_stack([a[v] for v in X])[:n], x[:n], rtol=0,
+                               atol=1e-12)
+    np.testing.assert_allclose(np.column_stack([a[v] for v in U])[:n], u[:n], rtol=0,
+                               atol=1e-12)
+
+
+def test_libcosim_equals_master_jacobi(ssp, jacobi):
+    names = X + U + ["Reference.q_ref[1]"]
+    lc = run_libcosim(ssp, H, T_END, names)
+    for v in names:
+        np.testing.assert_allclose(lc[v], jacobi.data[v][1:], rtol=0, atol=1e-9, err_msg=v)
+
+
+def test_jacobi_delay_is_measured(gs, jacobi, tmp_path_factory):
+    def metrics(data):
+        e = np.column_stack([data["Reference.q_ref[1]"] - data["Arm.q[1]"],
+                             data["Reference.q_ref[2]"] - data["Arm.q[2]"]])
+        u = np.column_stack([data[v] for v in U])
+        return {"rms_e": np.sqrt(np.mean(e**2, axis=0)).tolist(),
+                "tv_u": np.sum(np.abs(np.diff(u, axis=0)), axis=0).tolist()}
+
+    a_gs = sample_aligned(gs.data)
+    a_j = sample_aligned(jacobi.data)
+    m_gs, m_j = metrics(a_gs), metrics(a_j)
+    # the controller is the same; in Jacobi the arm applies u_(k-1): the loops differ
+    assert np.max(np.abs(a_gs["Arm.q[1]"] - a_j["Arm.q[1]"])) > 1e-6
+    # ... and in Jacobi the arm's input lags the controller's output by one period
+    report = {"gauss_seidel": m_gs, "jacobi": m_j,
+              "max_abs_dq": float(np.max(np.abs(a_gs["Arm.q[1]"] - a_j["Arm.q[1]"])))}
+    out = tmp_path_factory.getbasetemp() / "jacobi_vs_gs.json"
+    out.write_text(json.dumps(report, indent=2))
+    for m in (m_gs, m_j):
+        assert all(np.isfinite(m["rms_e"])) and all(np.isfinite(m["tv_u"]))
