@@ -57,6 +57,10 @@ UNIT_DEFINITIONS: dict[str, dict[str, int]] = {
     "kg": {"kg": 1},
     "m": {"m": 1},
     "m/s2": {"m": 1, "s": -2},
+    "N.m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1},
+    # learning rates, learned gains and singular values: their physical units depend on the
+    # plant (b_i's would need a fractional exponent), so they are declared dimensionless
+    "1": {},
 }
 
 _TYPES = ("Real", "Integer", "Boolean", "String")

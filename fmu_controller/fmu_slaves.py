@@ -198,13 +198,15 @@ class ControllerSlave(FmiAdapter):
                            description=f"tracking error e_{i + 1} = x_d - x at the last step"))
         for i in range(p):
             out.append(Var(f"gain_a[{i + 1}]", "Real", "output", 0.0, variability="discrete",
+                           unit="1",
                            description=f"super-twisting gain a_{i + 1} (learned for IT2AFSTC, "
                                        f"alpha for FSTC, mu for FSMC)"))
         for i in range(p):
             out.append(Var(f"gain_b[{i + 1}]", "Real", "output", 0.0, variability="discrete",
+                           unit="1",
                            description=f"super-twisting gain b_{i + 1} (learned for IT2AFSTC, "
                                        f"beta for FSTC, 0 for FSMC)"))
-        out.append(Var("sigma_min_G", "Real", "output", 0.0, variability="discrete",
+        out.append(Var("sigma_min_G", "Real", "output", 0.0, variability="discrete", unit="1",
                        description="smallest singular value of G-hat at the last step"))
         out.append(Var("clipped_count", "Integer", "output", 0,
                        description="number of fuzzy inputs clipped at their universe "
@@ -216,21 +218,22 @@ class ControllerSlave(FmiAdapter):
                            description=f"sliding-surface slope lambda_{i + 1} (eq. 7), > 0"))
         for i in range(p):
             out.append(Var(f"gamma_f[{i + 1}]", "Real", "parameter", float(cfg.gamma_f[i]),
-                           min=0.0, description=f"adaptation rate of F-hat_{i + 1} (eq. 13), >= 0"))
+                           unit="1", min=0.0, description=f"adaptation rate of F-hat_{i + 1} (eq. 13), >= 0"))
         for i in range(p):
             for j in range(k):
                 out.append(Var(f"gamma_g[{i + 1},{j + 1}]", "Real", "parameter",
-                               float(cfg.gamma_g[i][j]), min=0.0,
+                               float(cfg.gamma_g[i][j]), unit="1", min=0.0,
                                description=f"adaptation rate of G-hat_{i + 1}{j + 1} (eq. 13), "
                                            ">= 0"))
         for attr, pname, desc in _REACHING_PARAMS.get(cfg.reaching, ()):
             for i in range(p):
                 out.append(Var(f"{pname}[{i + 1}]", "Real", "parameter",
-                               float(getattr(cfg, attr)[i]), min=0.0, description=desc + ", >= 0"))
+                               float(getattr(cfg, attr)[i]), unit="1", min=0.0,
+                               description=desc + ", >= 0"))
         for i in range(p):
             for j in range(k):
                 out.append(Var(f"G_hat0[{i + 1},{j + 1}]", "Real", "parameter",
-                               float(cfg.g_hat0[i][j]),
+                               float(cfg.g_hat0[i][j]), unit="1",
                                description=f"initial value of G-hat_{i + 1}{j + 1}"))
         sr = [float(r) for r in cfg.state_radius]
         if iface.ranges == "arm":

@@ -83,9 +83,9 @@ class TwoLinkArm(FmiAdapter):
                 description="disturbance coefficient of sin(dq1)"),
             Var("d_vel[2]", "Real", "parameter", p.d_vel[1], unit="N.m",
                 description="disturbance coefficient of sin(dq2)"),
-            Var("d_pos[1]", "Real", "parameter", p.d_pos[0],
+            Var("d_pos[1]", "Real", "parameter", p.d_pos[0], unit="N.m/rad",
                 description="disturbance coefficient of q1 (N.m/rad)"),
-            Var("d_pos[2]", "Real", "parameter", p.d_pos[1],
+            Var("d_pos[2]", "Real", "parameter", p.d_pos[1], unit="N.m/rad",
                 description="disturbance coefficient of q2 (N.m/rad)"),
             Var("coriolis_paper", "Boolean", "parameter", p.coriolis == "paper",
                 description="true: Coriolis matrix as printed in the paper; "

@@ -1,0 +1,59 @@
+"""The ``cosim`` command line: ``paper``, ``run``, ``validate``, ``plot``, ``sweep``.
+
+Each subcommand lives with the module that owns its concern and registers itself here through
+an ``add_*_parser(subparsers)`` function; this module only builds the parser and turns errors into
+one clear line (a traceback with ``--debug``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from . import __version__
+
+__all__ = ["main", "build_parser"]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="cosim",
+        description="Co-simulation of the IT2-AFSTC controller FMUs with the two-link arm: "
+                    "the paper's study, SSP systems, FMU validation, plots and campaigns.",
+    )
+    parser.add_argument("--version", action="version", version=f"cosim {__version__}")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    from .campaign import add_sweep_parser
+    from .cli_run import add_plot_parser, add_run_parser, add_validate_parser
+    from .experiments import add_paper_parser
+
+    add_paper_parser(sub)
+    add_run_parser(sub)
+    add_validate_parser(sub)
+    add_plot_parser(sub)
+    add_sweep_parser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``cosim`` console script; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 0
+    try:
+        return int(args.handler(args) or 0)
+    except KeyboardInterrupt:
+        print("cosim: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # one clear line unless --debug
+        if args.debug:
+            raise
+        print(f"cosim {args.command}: error: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

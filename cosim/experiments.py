@@ -1,0 +1,272 @@
+"""The paper's experiment (section 5.2, Figs 7-22): five runs, metrics, figures, report.
+
+``PAPER_RUNS`` are the five runs of DESIGN.md section 3: IT2-AFSTC, FSTC, FSMC (Table 1) and the
+high-gain baselines FSTC-high, FSMC-high (Figs 17-22), on the *printed* plant
+(``coriolis="paper"``), ``h = 1 ms``, 20 s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from fmu_plant.arm import ArmParams
+
+from .inprocess import Trajectory, run_closed_loop
+
+__all__ = [
+    "PAPER_RUNS",
+    "PaperRun",
+    "add_paper_parser",
+    "add_paper_subcommand",
+    "check_paper_claims",
+    "run_paper_in_process",
+    "run_paper_trajectories",
+]
+
+
+@dataclass(frozen=True)
+class PaperRun:
+    """One run of the paper experiment."""
+
+    name: str                      # paper_config name (also the run's name)
+    coriolis: str = "paper"        # the printed plant
+    h: float = 1e-3
+    t_end: float = 20.0
+    x0: tuple[float, float, float, float] = (1.2, 0.4, 0.0, 0.0)
+    substep: float = 1e-4
+
+    def controller_config(self):
+        """``fmu_controller.controllers.paper_config(self.name)``."""
+        from fmu_controller.controllers import paper_config
+
+        return paper_config(self.name)
+
+    def arm_params(self) -> ArmParams:
+        """Paper plant parameters with this run's Coriolis form."""
+        return ArmParams(coriolis=self.coriolis)
+
+
+PAPER_RUNS: tuple[PaperRun, ...] = tuple(
+    PaperRun(n) for n in ("IT2-AFSTC", "FSTC", "FSMC", "FSTC-high", "FSMC-high")
+)
+
+
+def run_paper_trajectories(
+    t_end: float = 20.0,
+    runs: Sequence[PaperRun] = PAPER_RUNS,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Trajectory]:
+    """Run the paper's runs in-process (each over ``[0, t_end]``); name -> Trajectory."""
+    out: dict[str, Trajectory] = {}
+    for run in runs:
+        if progress is not None:
+            progress(f"running {run.name} ({t_end:g} s)")
+        out[run.name] = run_closed_loop(
+            run.controller_config(), run.arm_params(), None, h=run.h, t_end=t_end, x0=run.x0,
+            substep=run.substep,
+        )
+    return out
+
+
+def _both(vals_a: Sequence[float], vals_b: Sequence[float], op) -> bool:
+    return all(op(a, b) for a, b in zip(vals_a, vals_b, strict=True))
+
+
+def check_paper_claims(metrics: Mapping[str, Mapping[str, Any]],
+                       chatter_ratio: float = 5.0) -> list[tuple[str, bool, str]]:
+    """The paper's qualitative claims (DESIGN.md section 3), checked per joint on the metrics.
+
+    Returns ``(claim, holds, numbers)`` triples; a claim whose runs are missing or failed is
+    reported as not holding.
+
+    1. IT2-AFSTC has the lowest steady-state RMS error of all five runs, on both joints.
+    2. FSTC tracks better than FSMC (rms_e_ss), both joints.
+    3. Larger gains improve tracking: FSTC-high < FSTC and FSMC-high < FSMC (rms_e_ss), both
+       joints.
+    4. FSMC chatters far more than FSTC: tv_u_per_s_ss of FSMC >= ``chatter_ratio`` x FSTC's,
+       both joints.
+    """
+    def get(name: str, key: str):
+        m = metrics.get(name)
+        if m is None or m.get("status", "ok") != "ok" or key not in m:
+            return None
+        return m[key]
+
+    def fmt(v) -> str:
+        return "missing" if v is None else "[" + ", ".join(f"{x:.4g}" for x in v) + "]"
+
+    claims = []
+    it2 = get("IT2-AFSTC", "rms_e_ss")
+    others = {n: get(n, "rms_e_ss") for n in ("FSTC", "FSMC", "FSTC-high", "FSMC-high")}
+    holds = it2 is not None and all(
+        v is not None and _both(it2, v, lambda a, b: a < b) for v in others.values())
+    claims.append((
+        "IT2-AFSTC has the lowest rms_e_ss (both joints)", holds,
+        f"IT2-AFSTC {fmt(it2)}; " + "; ".join(f"{n} {fmt(v)}" for n, v in others.items()),
+    ))
+    a, b = get("FSTC", "rms_e_ss"), get("FSMC", "rms_e_ss")
+    claims.append((
+        "FSTC tracks better than FSMC (rms_e_ss, both joints)",
+        a is not None and b is not None and _both(a, b, lambda x, y: x < y),
+        f"FSTC {fmt(a)}; FSMC {fmt(b)}",
+    ))
+    for base in ("FSTC", "FSMC"):
+        lo, hi = get(base, "rms_e_ss"), get(base + "-high", "rms_e_ss")
+        claims.append((
+            f"{base}-high tracks better than {base} (rms_e_ss, both joints)",
+            lo is not None and hi is not None and _both(hi, lo, lambda x, y: x < y),
+            f"{base}-high {fmt(hi)}; {base} {fmt(lo)}",
+        ))
+    a, b = get("FSTC", "tv_u_per_s_ss"), get("FSMC", "tv_u_per_s_ss")
+    ratio = None if a is None or b is None else [
+        (y / x if x > 0 else math.inf) for x, y in zip(a, b, strict=True)]
+    claims.append((
+        f"FSMC chatters far more than FSTC (tv_u_per_s_ss ratio >= {chatter_ratio:g}, both "
+        "joints)",
+        ratio is not None and all(r >= chatter_ratio for r in ratio),
+        f"FSMC {fmt(b)}; FSTC {fmt(a)}; ratio {fmt(ratio)}",
+    ))
+    return claims
+
+
+def run_paper_in_process(
+    out_dir: str | Path,
+    t_end: float = 20.0,
+    *,
+    ss_start: float = 5.0,
+    runs: Sequence[PaperRun] = PAPER_RUNS,
+    figures: bool = True,
+    csv: bool = True,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Run the paper experiment in-process and write its results into ``out_dir``.
+
+    Writes ``metrics.json`` (run name -> metric lists of :func:`cosim.metrics.compute_metrics`
+    plus ``wall_s``, ``status``, ``error``, ``rows``), one ``<run>.csv`` per run (DESIGN.md
+    section 3 columns), ``fig07_e1.png`` ... ``fig22_u2_FSMC-high.png`` and ``report.md``.
+
+    Parameters
+    ----------
+    out_dir : path
+        Output folder (created).
+    t_end : float
+        Length of every run (s); the paper: 20.
+    ss_start : float
+        Start of the steady-state window (s), samples with ``t_k >= ss_start``; the paper
+        analysis uses 5 (must be < ``t_end``).
+    runs : sequence of PaperRun
+        Default :data:`PAPER_RUNS`.
+    figures, csv : bool
+        Write the PNG figures / the CSV trajectories.
+    progress : callable(str), optional
+        Receives a line per run.
+
+    Returns
+    -------
+    dict
+        ``{"metrics": {...}, "claims": [(claim, holds, numbers), ...], "report": Path,
+        "metrics_json": Path, "csv": {name: Path}, "figures": [(Path, caption), ...]}``
+    """
+    if not ss_start < t_end:
+        raise ValueError(f"ss_start must be < t_end = {t_end} (range [0, t_end)), got {ss_start}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    trajs = run_paper_trajectories(t_end=t_end, runs=runs, progress=progress)
+    metrics: dict[str, dict[str, Any]] = {}
+    csv_files: dict[str, Path] = {}
+    for name, tr in trajs.items():
+        m: dict[str, Any] = {}
+        if len(tr) >= 2 and tr.time[-1] >= ss_start + tr.h:
+            m.update(tr.metrics(ss_start))
+        m["wall_s"] = tr.wall_s
+        m["status"] = tr.status
+        m["error"] = tr.error
+        m["rows"] = len(tr)
+        metrics[name] = m
+        if csv:
+            csv_files[name] = tr.to_csv(out / f"{name}.csv")
+    metrics_path = out / "metrics.json"
+    metrics_path.write_text(json.dumps(metrics, indent=2, allow_nan=True))
+    claims = check_paper_claims(metrics)
+    figs = []
+    if figures:
+        from .plots import plot_paper_figures
+
+        figs = plot_paper_figures(trajs, out)
+    from .report import write_report
+
+    r0 = runs[0] if runs else PAPER_RUNS[0]
+    settings = {
+        "runs": ", ".join(r.name for r in runs),
+        "plant": f"two-link arm, eqs 30-32, coriolis={r0.coriolis!r} (printed form), mass "
+                 "variation and disturbance of section 5.2",
+        "control period h (s)": r0.h,
+        "plant RK4 sub-step (s)": r0.substep,
+        "t_end (s)": t_end,
+        "steady state from (s)": ss_start,
+        "x0": list(r0.x0),
+        "reference": "q_d = [sin t, cos t]",
+    }
+    report = write_report(out / "report.md", metrics, figs, settings, claims, csv_files)
+    return {
+        "metrics": metrics,
+        "claims": claims,
+        "report": report,
+        "metrics_json": metrics_path,
+        "csv": csv_files,
+        "figures": figs,
+    }
+
+
+def _cmd_paper(args: argparse.Namespace, fmu_handler: Callable | None) -> int:
+    if not getattr(args, "in_process", False):
+        if fmu_handler is None:
+            print("cosim paper: only --in-process is available here")
+            return 2
+        return int(fmu_handler(args) or 0)
+    res = run_paper_in_process(
+        args.out, t_end=args.t_end, ss_start=args.ss_start,
+        figures=not args.no_figures, progress=None if args.quiet else print,
+    )
+    for text, holds, detail in res["claims"]:
+        if not args.quiet:
+            print(f"[{'ok' if holds else 'FAIL'}] {text}: {detail}")
+    if not args.quiet:
+        print(f"report: {res['report']}")
+    failed = [n for n, m in res["metrics"].items() if m["status"] != "ok"]
+    return 1 if failed else 0
+
+
+def add_paper_parser(subparsers, fmu_handler: Callable | None = None):
+    """Add ``paper`` to an ``argparse`` subparsers object.
+
+    ``cosim paper --in-process --out DIR [--t-end 20] [--ss-start 5] [--no-figures] [--quiet]``
+    calls :func:`run_paper_in_process`. Without ``--in-process`` the parsed arguments go to
+    ``fmu_handler(args) -> int`` (the FMU co-simulation path, owned by the CLI). Returns the new
+    sub-parser so more options can be added. Both ``func`` and ``handler`` defaults are set to
+    the command function.
+    """
+    p = subparsers.add_parser("paper", help="the paper's experiment (Figs 7-22, metrics, report)")
+    p.add_argument("--in-process", action="store_true",
+                   help="run the monolithic in-process loop (no FMUs)")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--t-end", type=float, default=20.0, help="run length (s), default 20")
+    p.add_argument("--ss-start", type=float, default=5.0,
+                   help="steady-state window start (s), default 5")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--quiet", action="store_true")
+    def handler(args: argparse.Namespace) -> int:
+        return _cmd_paper(args, fmu_handler)
+
+    p.set_defaults(func=handler, handler=handler)
+    return p
+
+
+#: Alias of :func:`add_paper_parser`.
+add_paper_subcommand = add_paper_parser
