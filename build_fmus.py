@@ -50,7 +50,8 @@ STANDARD_FMUS: dict[str, tuple[str, tuple[str, ...], str]] = {
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 _NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,63}$")
 
-__all__ = ["STANDARD_FMUS", "build_all", "build_fmu", "load_toml", "main"]
+__all__ = ["STANDARD_FMUS", "build_all", "build_fmu", "ensure_built", "load_toml", "main",
+           "recorded_source_hash", "source_hash"]
 
 
 def _package_files(package: str) -> list[Path]:
@@ -231,6 +232,38 @@ def build_fmu(name: str, out: str | Path, cls: str | None = None,
         dest = out / f"{name}.fmu"
         _rewrite_archive(Path(built), dest, guid)
     return dest
+
+
+def source_hash(name: str) -> str:
+    """The source hash a fresh build of the standard FMU ``name`` would record."""
+    _, packages, _ = STANDARD_FMUS[name]
+    return _source_hash(name, packages, "")
+
+
+def recorded_source_hash(fmu: str | Path) -> str | None:
+    """The ``source_sha256`` a built FMU records in its modelDescription (None if absent)."""
+    try:
+        with zipfile.ZipFile(fmu) as z:
+            root = ET.fromstring(z.read("modelDescription.xml"))
+    except (OSError, KeyError, zipfile.BadZipFile, ET.ParseError):
+        return None
+    build = root.find("VendorAnnotations/Tool[@name='it2afstc-fmu']/Build")
+    return None if build is None else build.get("source_sha256")
+
+
+def ensure_built(out: str | Path, names: list[str] | None = None) -> list[Path]:
+    """Build the standard FMUs of ``names`` that are missing from ``out`` or stale.
+
+    Stale: the FMU's recorded source hash differs from that of the current sources. Returns the
+    FMUs that were (re)built.
+    """
+    out = Path(out)
+    rebuilt = []
+    for name in names or list(STANDARD_FMUS):
+        path = out / f"{name}.fmu"
+        if not path.is_file() or recorded_source_hash(path) != source_hash(name):
+            rebuilt.append(build_fmu(name, out))
+    return rebuilt
 
 
 def build_all(out: str | Path = "dist", only: list[str] | None = None) -> list[Path]:

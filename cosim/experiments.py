@@ -27,6 +27,7 @@ __all__ = [
     "check_paper_claims",
     "run_paper_in_process",
     "run_paper_trajectories",
+    "write_paper_results",
 ]
 
 
@@ -175,9 +176,33 @@ def run_paper_in_process(
     """
     if not ss_start < t_end:
         raise ValueError(f"ss_start must be < t_end = {t_end} (range [0, t_end)), got {ss_start}")
+    trajs = run_paper_trajectories(t_end=t_end, runs=runs, progress=progress)
+    return write_paper_results(out_dir, trajs, t_end=t_end, ss_start=ss_start, runs=runs,
+                               figures=figures, csv=csv,
+                               settings_extra={"co-simulation": "in-process (no FMI)"})
+
+
+def write_paper_results(
+    out_dir: str | Path,
+    trajs: Mapping[str, Trajectory],
+    *,
+    t_end: float,
+    ss_start: float = 5.0,
+    runs: Sequence[PaperRun] = PAPER_RUNS,
+    figures: bool = True,
+    csv: bool = True,
+    extra_metrics: Mapping[str, Mapping[str, Any]] | None = None,
+    settings_extra: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Metrics, CSVs, figures and report of the paper runs ``trajs`` (name -> Trajectory).
+
+    Shared by the in-process runner and the FMU co-simulation (:mod:`cosim.paper_fmu`), so both
+    write the same files. ``extra_metrics`` adds keys per run to ``metrics.json``.
+    """
+    if not ss_start < t_end:
+        raise ValueError(f"ss_start must be < t_end = {t_end} (range [0, t_end)), got {ss_start}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    trajs = run_paper_trajectories(t_end=t_end, runs=runs, progress=progress)
     metrics: dict[str, dict[str, Any]] = {}
     csv_files: dict[str, Path] = {}
     for name, tr in trajs.items():
@@ -185,6 +210,7 @@ def run_paper_in_process(
         if len(tr) >= 2 and tr.time[-1] >= ss_start + tr.h:
             m.update(tr.metrics(ss_start))
         m["wall_s"] = tr.wall_s
+        m.update((extra_metrics or {}).get(name, {}))
         m["status"] = tr.status
         m["error"] = tr.error
         m["rows"] = len(tr)
@@ -212,6 +238,7 @@ def run_paper_in_process(
         "steady state from (s)": ss_start,
         "x0": list(r0.x0),
         "reference": "q_d = [sin t, cos t]",
+        **(settings_extra or {}),
     }
     report = write_report(out / "report.md", metrics, figs, settings, claims, csv_files)
     return {
@@ -224,43 +251,59 @@ def run_paper_in_process(
     }
 
 
-def _cmd_paper(args: argparse.Namespace, fmu_handler: Callable | None) -> int:
-    if not getattr(args, "in_process", False):
-        if fmu_handler is None:
-            print("cosim paper: only --in-process is available here")
-            return 2
-        return int(fmu_handler(args) or 0)
-    res = run_paper_in_process(
-        args.out, t_end=args.t_end, ss_start=args.ss_start,
-        figures=not args.no_figures, progress=None if args.quiet else print,
+def _run_through_fmus(args: argparse.Namespace) -> dict[str, Any]:
+    from .paper_fmu import run_paper_through_fmus
+
+    return run_paper_through_fmus(
+        args.out, t_end=args.t_end, ss_start=args.ss_start, fmu_dir=args.fmu_dir,
+        algorithm=args.algorithm, figures=not args.no_figures,
+        progress=None if args.quiet else print,
     )
+
+
+def _cmd_paper(args: argparse.Namespace, fmu_handler: Callable | None) -> int:
+    if getattr(args, "in_process", False):
+        res = run_paper_in_process(
+            args.out, t_end=args.t_end, ss_start=args.ss_start,
+            figures=not args.no_figures, progress=None if args.quiet else print,
+        )
+    else:
+        res = (fmu_handler or _run_through_fmus)(args)
     for text, holds, detail in res["claims"]:
         if not args.quiet:
             print(f"[{'ok' if holds else 'FAIL'}] {text}: {detail}")
     if not args.quiet:
         print(f"report: {res['report']}")
     failed = [n for n, m in res["metrics"].items() if m["status"] != "ok"]
+    for n in failed:
+        print(f"cosim paper: run {n} failed: {res['metrics'][n]['error']}")
     return 1 if failed else 0
 
 
 def add_paper_parser(subparsers, fmu_handler: Callable | None = None):
     """Add ``paper`` to an ``argparse`` subparsers object.
 
-    ``cosim paper --in-process --out DIR [--t-end 20] [--ss-start 5] [--no-figures] [--quiet]``
-    calls :func:`run_paper_in_process`. Without ``--in-process`` the parsed arguments go to
-    ``fmu_handler(args) -> int`` (the FMU co-simulation path, owned by the CLI). Returns the new
-    sub-parser so more options can be added. Both ``func`` and ``handler`` defaults are set to
-    the command function.
+    ``cosim paper [--out DIR] [--in-process] [--t-end 20] [--ss-start 5] [--fmu-dir DIR]
+    [--algorithm gauss-seidel|jacobi] [--no-figures] [--quiet]``: through the FMUs by default
+    (:func:`cosim.paper_fmu.run_paper_through_fmus`, building missing or stale FMUs), in-process
+    with ``--in-process`` (:func:`run_paper_in_process`). ``fmu_handler(args) -> dict`` replaces
+    the FMU path (tests). Returns the new sub-parser. Both ``func`` and ``handler`` defaults are
+    set to the command function.
     """
     p = subparsers.add_parser("paper", help="the paper's experiment (Figs 7-22, metrics, report)")
     p.add_argument("--in-process", action="store_true",
                    help="run the monolithic in-process loop (no FMUs)")
-    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--out", default="results/paper", help="output folder (default results/paper)")
+    p.add_argument("--fmu-dir", default=None,
+                   help="folder of the FMUs; missing or stale ones are built (default dist/)")
+    p.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"), default="gauss-seidel",
+                   help="master algorithm for the FMU runs (default gauss-seidel)")
     p.add_argument("--t-end", type=float, default=20.0, help="run length (s), default 20")
     p.add_argument("--ss-start", type=float, default=5.0,
                    help="steady-state window start (s), default 5")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true")
+
     def handler(args: argparse.Namespace) -> int:
         return _cmd_paper(args, fmu_handler)
 

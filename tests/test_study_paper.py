@@ -120,9 +120,15 @@ def test_paper_subcommand(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "running IT2-AFSTC" in out and "report:" in out
     assert (tmp_path / "metrics.json").exists() and (tmp_path / "report.md").exists()
-    # without --in-process the FMU handler gets the arguments
+    # without --in-process the FMU path (here replaced) gets the arguments and its results
+    # are reported the same way
     calls = []
+
+    def fake_fmu_path(a):
+        calls.append(a.out)
+        return run_paper_in_process(a.out, t_end=0.5, ss_start=0.25, figures=False)
+
     sub2 = argparse.ArgumentParser().add_subparsers(dest="command")
-    p = add_paper_parser(sub2, fmu_handler=lambda a: calls.append(a.out) or 7)
-    a2 = p.parse_args(["--out", "x"])
-    assert a2.handler(a2) == 7 and calls == ["x"]
+    p = add_paper_parser(sub2, fmu_handler=fake_fmu_path)
+    a2 = p.parse_args(["--out", str(tmp_path / "x"), "--quiet"])
+    assert a2.handler(a2) == 0 and calls == [str(tmp_path / "x")]

@@ -1,0 +1,155 @@
+"""The paper's study through the FMUs: the default job of ``cosim paper``.
+
+Builds the FMUs that are missing or stale (their recorded source hash differs from the
+sources'), writes the paper loop as SSP files next to the results, runs the five runs of
+DESIGN.md section 3 under :class:`cosim.master.Master` and writes the same ``metrics.json``,
+CSVs, figures and ``report.md`` as the in-process runner (:mod:`cosim.experiments`), plus
+``steps_per_s`` per run.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .experiments import PAPER_RUNS, PaperRun, write_paper_results
+from .inprocess import Trajectory
+from .master import Master
+from .results import sample_aligned
+from .ssp import write_paper_ssp
+
+__all__ = ["PAPER_FMU", "load_build_script", "paper_parameters", "run_paper_through_fmus",
+           "trajectory_from_result"]
+
+#: Run name -> controller FMU (the high-gain runs reuse the baselines with other gains).
+PAPER_FMU = {"IT2-AFSTC": "IT2AFSTC", "FSTC": "FSTC", "FSMC": "FSMC", "FSTC-high": "FSTC",
+             "FSMC-high": "FSMC"}
+
+_ROOT = Path(__file__).resolve().parent.parent
+
+
+def load_build_script():
+    """Import the checkout's ``build_fmus.py`` (the FMUs ship the checkout's sources)."""
+    path = _ROOT / "build_fmus.py"
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"build_fmus.py not found next to the cosim package ({path}); run from a source "
+            "checkout or pass --fmu-dir with built FMUs")
+    spec = importlib.util.spec_from_file_location("build_fmus", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def paper_parameters(run: PaperRun) -> dict[str, Any]:
+    """FMU parameters of one run: the plant's Coriolis form, the start state and the gains."""
+    cfg = run.controller_config()
+    params: dict[str, Any] = {
+        "Arm.coriolis_paper": run.coriolis == "paper",
+        "Arm.substep": run.substep,
+        "Arm.q0[1]": run.x0[0], "Arm.q0[2]": run.x0[1],
+        "Arm.dq0[1]": run.x0[2], "Arm.dq0[2]": run.x0[3],
+    }
+    gains = {"super_twisting": ("alpha", "beta"), "sign": ("mu",)}.get(cfg.reaching, ())
+    for field in gains:
+        for i, v in enumerate(getattr(cfg, field)):
+            params[f"Controller.{field}[{i + 1}]"] = float(v)
+    return params
+
+
+def trajectory_from_result(name: str, result, h: float, t_end: float,
+                           meta: dict | None = None) -> Trajectory:
+    """A :class:`~cosim.inprocess.Trajectory` (row k: x(t_k), x_d(t_k), u_k) from a master run."""
+    a = sample_aligned(result.data)
+
+    def cols(prefix: str, var: str) -> np.ndarray:
+        return np.column_stack([a[f"{prefix}.{var}[{i}]"] for i in (1, 2)])
+
+    return Trajectory(
+        name=name, h=h, time=np.arange(len(a)) * h,
+        q=cols("Arm", "q"), dq=cols("Arm", "dq"),
+        q_ref=cols("Reference", "q_ref"), dq_ref=cols("Reference", "dq_ref"),
+        ddq_ref=cols("Reference", "ddq_ref"),
+        e=cols("Controller", "e"), s=cols("Controller", "s"), u=cols("Controller", "u"),
+        gain_a=cols("Controller", "gain_a"), gain_b=cols("Controller", "gain_b"),
+        sigma_min_G=np.asarray(a["Controller.sigma_min_G"], float),
+        status="ok" if result.ok else "failed", error=result.error, wall_s=result.wall_s,
+        t_end=t_end, meta=meta or {},
+    )
+
+
+def run_paper_through_fmus(
+    out_dir: str | Path,
+    t_end: float = 20.0,
+    *,
+    ss_start: float = 5.0,
+    runs: Sequence[PaperRun] = PAPER_RUNS,
+    fmu_dir: str | Path | None = None,
+    algorithm: str = "gauss-seidel",
+    figures: bool = True,
+    csv: bool = True,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Run the paper's study through the FMUs and write its results into ``out_dir``.
+
+    Parameters
+    ----------
+    out_dir : path
+        Output folder (created): metrics.json, CSVs, figures, report.md and the SSP files.
+    t_end, ss_start, runs, figures, csv, progress
+        As for :func:`cosim.experiments.run_paper_in_process`.
+    fmu_dir : path, optional
+        Where the FMUs are (default ``<checkout>/dist``); missing or stale ones are built there.
+    algorithm : ``"gauss-seidel"`` (controller, plant, reference: no added delay) or
+        ``"jacobi"`` (one sample of delay on u, as libcosim).
+
+    Returns
+    -------
+    dict
+        As :func:`~cosim.experiments.run_paper_in_process`, plus ``"ssp"`` (run -> SSP path) and
+        ``"rebuilt"`` (the FMUs built by this call).
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    fmus = Path(fmu_dir) if fmu_dir is not None else _ROOT / "dist"
+    names = sorted({PAPER_FMU[r.name] for r in runs} | {"TwoLinkArm", "Reference"})
+    rebuilt = load_build_script().ensure_built(fmus, names)
+    if progress is not None and rebuilt:
+        progress("built " + ", ".join(p.name for p in rebuilt))
+    ssp_files: dict[str, Path] = {}
+    trajs: dict[str, Trajectory] = {}
+    steps_per_s: dict[str, float] = {}
+    for run in runs:
+        fmu = PAPER_FMU[run.name]
+        ssp = out / f"paper_{fmu}.ssp"
+        if ssp not in ssp_files.values():
+            write_paper_ssp(ssp, fmus / f"{fmu}.fmu", fmus / "TwoLinkArm.fmu",
+                            fmus / "Reference.fmu", stop_time=t_end)
+        ssp_files[run.name] = ssp
+        if progress is not None:
+            progress(f"running {run.name} through {fmu}.fmu ({t_end:g} s, {algorithm})")
+        t0 = time.perf_counter()
+        result = Master(ssp, step=run.h, algorithm=algorithm).run(
+            stop_time=t_end, params=paper_parameters(run), quiet=progress is None)
+        wall = time.perf_counter() - t0
+        tr = trajectory_from_result(run.name, result, run.h, t_end,
+                                    {"coriolis": run.coriolis, "substep": run.substep,
+                                     "x0": list(run.x0), "algorithm": algorithm,
+                                     "ssp": ssp.name})
+        tr.wall_s = wall
+        trajs[run.name] = tr
+        steps_per_s[run.name] = result.steps / result.wall_s if result.wall_s > 0 else 0.0
+    res = write_paper_results(out, trajs, t_end=t_end, ss_start=ss_start, runs=runs,
+                              figures=figures, csv=csv,
+                              extra_metrics={n: {"steps_per_s": v} for n, v in
+                                             steps_per_s.items()},
+                              settings_extra={"co-simulation": f"FMUs under cosim.master "
+                                                               f"({algorithm})"})
+    res["ssp"] = ssp_files
+    res["rebuilt"] = rebuilt
+    return res

@@ -1,0 +1,60 @@
+"""``cosim paper`` through the FMUs: stale builds, the SSP, and equality with the in-process run."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from cosim.experiments import PAPER_RUNS, run_paper_in_process
+from cosim.paper_fmu import load_build_script, paper_parameters, run_paper_through_fmus
+
+RUNS = tuple(r for r in PAPER_RUNS if r.name in ("IT2-AFSTC", "FSMC-high"))
+NAMES = ["IT2AFSTC", "FSMC", "TwoLinkArm", "Reference"]
+
+
+@pytest.fixture(scope="module")
+def fmu_dir(tmp_path_factory):
+    d = tmp_path_factory.mktemp("paper_fmus")
+    built = load_build_script().ensure_built(d, NAMES)
+    assert sorted(p.stem for p in built) == sorted(NAMES)
+    return d
+
+
+def test_up_to_date_fmus_are_not_rebuilt_and_stale_ones_are(fmu_dir, monkeypatch):
+    build = load_build_script()
+    assert build.ensure_built(fmu_dir, NAMES) == []
+    real = build.source_hash
+    monkeypatch.setattr(build, "source_hash",
+                        lambda name: "0" * 64 if name == "Reference" else real(name))
+    assert [p.name for p in build.ensure_built(fmu_dir, NAMES)] == ["Reference.fmu"]
+
+
+def test_high_gain_runs_set_their_gains_as_parameters():
+    high = next(r for r in PAPER_RUNS if r.name == "FSMC-high")
+    p = paper_parameters(high)
+    assert p["Controller.mu[1]"] == 5.0 and p["Controller.mu[2]"] == 7.0
+    assert p["Arm.coriolis_paper"] is True and p["Arm.q0[1]"] == 1.2
+
+
+def test_fmu_study_equals_the_in_process_study(fmu_dir, tmp_path):
+    fmu = run_paper_through_fmus(tmp_path / "fmu", t_end=1.5, ss_start=0.5, runs=RUNS,
+                                 fmu_dir=fmu_dir, figures=False)
+    inproc = run_paper_in_process(tmp_path / "inproc", t_end=1.5, ss_start=0.5, runs=RUNS,
+                                  figures=False)
+    assert fmu["rebuilt"] == []
+    saved = json.loads((tmp_path / "fmu" / "metrics.json").read_text())
+    for run in RUNS:
+        a, b = saved[run.name], inproc["metrics"][run.name]
+        assert a["status"] == "ok" and a["rows"] == b["rows"] == 1500
+        assert a["steps_per_s"] > 0 and a["wall_s"] > 0
+        for key in ("rms_e", "rms_e_ss", "max_e_ss", "iae", "tv_u", "tv_u_per_s_ss", "peak_u",
+                    "chattering_ss"):
+            np.testing.assert_allclose(a[key], b[key], rtol=0, atol=1e-12)
+    assert (tmp_path / "fmu" / "paper_IT2AFSTC.ssp").is_file()
+    assert (tmp_path / "fmu" / "paper_FSMC.ssp").is_file()
+    a = np.loadtxt(tmp_path / "fmu" / "IT2-AFSTC.csv", delimiter=",", skiprows=1)
+    b = np.loadtxt(tmp_path / "inproc" / "IT2-AFSTC.csv", delimiter=",", skiprows=1)
+    np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+    assert "FMUs under cosim.master" in (tmp_path / "fmu" / "report.md").read_text()
