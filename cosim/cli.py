@@ -22,7 +22,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "the paper's study, SSP systems, FMU validation, plots and campaigns.",
     )
     parser.add_argument("--version", action="version", version=f"cosim {__version__}")
-    parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    parser.add_argument("--debug", dest="debug_global", action="store_true",
+                        help="show tracebacks on errors (also accepted after the subcommand)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     from .campaign import add_sweep_parser
     from .cli_run import add_plot_parser, add_run_parser, add_validate_parser
@@ -43,8 +44,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 0
+    args.debug = args.debug_global or getattr(args, "debug", False)
+    handler = getattr(args, "handler", None) or args.func
     try:
-        return int(args.handler(args) or 0)
+        return int(handler(args) or 0)
     except KeyboardInterrupt:
         print("cosim: interrupted", file=sys.stderr)
         return 130
