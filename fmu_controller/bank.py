@@ -107,17 +107,25 @@ class FuzzyBank:
         # so that [lower; upper] and [upper; lower] are both views (see _basis_km).
         self._gather = np.concatenate([col, col + n_flat, col])
         if self._fused:
-            # For Gaussian sets the grid product is exp(sum of the inputs' exponents): one
-            # selection matrix maps the (E n) exponents of every (input, set) to every rule.
-            n = self._centers.shape[1]
-            sel = np.zeros((len(entries) * n, n_flat))
+            # For Gaussian sets the grid product is exp(sum of the inputs' exponents), and each
+            # exponent k (x - c)^2 = k x^2 - 2 k c x + k c^2 is linear in (x^2, x, 1): one matrix
+            # maps those features of every (system, input) to the exponents of every rule's
+            # lower and upper firing (columns: the flat firing layout, lower then upper).
+            n_e = len(entries)
+            quad = np.zeros((2 * n_e + 1, 2 * n_flat))
             for i, (sys_, ents) in enumerate(zip(self.systems, self._entries_of)):
                 for j, sets in enumerate(np.ndindex(*[p.n_sets for p in sys_.partitions])):
                     for e, set_ in zip(ents, sets):
-                        sel[e * n + set_, offsets[i] + j] = 1.0
-            self._select = sel
-            self._bias = np.zeros(n_flat)
-            self._bias[-1] = -1e300  # exp(-1e300) == 0: the padding column
+                        c = self._centers[e, set_]
+                        for half in (0, 1):  # 0: lower MF, 1: upper MF
+                            k = self._k[half, e, set_]
+                            col = half * n_flat + offsets[i] + j
+                            quad[e, col] += k
+                            quad[n_e + e, col] += -2.0 * k * c
+                            quad[2 * n_e, col] += k * c * c
+            quad[2 * n_e, n_flat - 1] = quad[2 * n_e, 2 * n_flat - 1] = -1e300  # padding: 0
+            self._quad = quad
+            self._one = np.ones(1)
         self.theta0 = np.zeros((self.n_rows, self.n_rules))
         for sys_ in self.systems:
             self.theta0[self.rows[sys_.name], : sys_.n_rules] = np.asarray(sys_.theta0)[:, None]
@@ -132,8 +140,7 @@ class FuzzyBank:
         x = np.minimum(np.maximum(raw, self._lo), self._hi)
         n_clipped = int(np.count_nonzero(x != raw))
         if self._fused:
-            expo = (self._k * (x[:, None] - self._centers) ** 2).reshape(2, -1)
-            flat = np.exp(expo @ self._select + self._bias)
+            flat = np.exp(np.concatenate([x * x, x, self._one]) @ self._quad)
         else:
             grades = [p.grades(float(xe)) for p, xe in zip(self._partitions, x)]
             parts = []
@@ -143,7 +150,7 @@ class FuzzyBank:
                     w = (w[:, :, None] * grades[e][:, None, :]).reshape(2, -1)
                 parts.append(w)
             parts.append(np.zeros((2, 1)))
-            flat = np.concatenate(parts, axis=1)
+            flat = np.concatenate(parts, axis=1).ravel()
         return np.take(flat, self._gather), n_clipped
 
     def evaluate(self, v: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
@@ -177,20 +184,23 @@ class FuzzyBank:
         th2 = np.concatenate([theta, theta])
         below = w3[r:]  # [w_upper; w_lower]
         above = w3[: 2 * r]  # [w_lower; w_upper]
-        tol = (_TIE_ULPS * _EPS) * np.abs(th2).max(axis=-1)
+        tol = (_TIE_ULPS * _EPS) * np.abs(theta).max(axis=-1)
+        tol = np.concatenate([tol, tol])
         mask = self._mask
         if mask is None:
             mid = w3[:r] + w3[r: 2 * r]
             y0 = (theta * mid).sum(axis=-1) / mid.sum(axis=-1)
             mask = th2 <= (np.concatenate([y0, y0]) + tol)[:, None]
+        key = mask.tobytes()
         for _ in range(self.n_rules + 1):
             ww = np.where(mask, below, above)
             den = ww.sum(axis=-1)
             y = (th2 * ww).sum(axis=-1) / den
-            new_mask = th2 <= (y + tol)[:, None]
-            if (new_mask == mask).all():
+            mask = th2 <= (y + tol)[:, None]
+            new_key = mask.tobytes()  # comparing bytes is much cheaper than (a == b).all()
+            if new_key == key:
                 break
-            mask = new_mask
+            key = new_key
         if not den.all():
             self._mask = None
             return None

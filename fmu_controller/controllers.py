@@ -44,24 +44,34 @@ def sliding_surface_weights(lam, n: int) -> np.ndarray:
     return np.array([math.comb(n - 1, n - 1 - m) * lam ** (n - 1 - m) for m in range(n)])
 
 
-def pinv_apply(g: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, float]:
+def pinv_apply(g, v) -> tuple[list, float]:
     """``G^+ v`` with the Moore-Penrose pseudo-inverse, and the smallest singular value of G.
 
-    Singular values below ``PINV_RCOND * sigma_max`` are dropped. A 2 x 2 G uses the closed form
-    (inverse by cofactors when well conditioned); any other shape, or a near-singular 2 x 2, the
-    SVD.
+    ``g`` is a ``(p, k)`` array (or nested lists), ``v`` a sequence of ``p`` floats; the result
+    is a list of ``k`` floats. Singular values below ``PINV_RCOND * sigma_max`` are dropped. A
+    2 x 2 G uses the closed form (inverse by cofactors when well conditioned); any other shape,
+    or a near-singular 2 x 2, the SVD.
     """
+    g = np.asarray(g, float)
     if g.shape == (2, 2):
-        a, b, c, d = g.ravel().tolist()
-        fro2 = a * a + b * b + c * c + d * d
-        det = a * d - b * c
-        smax = math.sqrt(0.5 * (fro2 + math.sqrt(max(fro2 * fro2 - 4.0 * det * det, 0.0))))
-        smin = abs(det) / smax if smax > 0 else 0.0
-        if smin >= PINV_RCOND * smax and smax > 0:
-            v1, v2 = v.tolist()
-            return np.array([(d * v1 - b * v2) / det, (a * v2 - c * v1) / det]), smin
+        u, smin = _pinv_2x2(*g.ravel().tolist(), *v)
+        if u is not None:
+            return u, smin
     sv = np.linalg.svd(g, compute_uv=False)
-    return np.linalg.pinv(g, rcond=PINV_RCOND) @ v, float(sv[-1]) if sv.size else 0.0
+    u = np.linalg.pinv(g, rcond=PINV_RCOND) @ np.asarray(v, float)
+    return u.tolist(), float(sv[-1]) if sv.size else 0.0
+
+
+def _pinv_2x2(a: float, b: float, c: float, d: float, v1: float, v2: float):
+    """Closed-form ``G^-1 v`` of ``G = [[a, b], [c, d]]`` and its sigma_min; ``(None, smin)``
+    when G is too close to singular for the inverse (then the SVD path applies)."""
+    fro2 = a * a + b * b + c * c + d * d
+    det = a * d - b * c
+    smax = math.sqrt(0.5 * (fro2 + math.sqrt(max(fro2 * fro2 - 4.0 * det * det, 0.0))))
+    smin = abs(det) / smax if smax > 0 else 0.0
+    if smax > 0 and smin >= PINV_RCOND * smax:
+        return [(d * v1 - b * v2) / det, (a * v2 - c * v1) / det], smin
+    return None, smin
 
 
 class Controller:
@@ -103,11 +113,17 @@ class Controller:
             *self.reaching.systems(n * p),
         ]
         self.bank = FuzzyBank(systems, interval=it2, type_reduction=c.type_reduction)
-        self._gamma = np.concatenate([np.asarray(c.gamma_f, float),
-                                      np.ravel(np.asarray(c.gamma_g, float)),
-                                      self.reaching.gamma])
-        self._inv_s_radius = 1.0 / np.asarray(c.s_radius, float)
-        self._weights = sliding_surface_weights(c.lam, n)
+        # -gamma per bank row: the adaptation laws are theta' = -gamma * factor * xi
+        self._neg_gamma = -np.concatenate([np.asarray(c.gamma_f, float),
+                                           np.ravel(np.asarray(c.gamma_g, float)),
+                                           self.reaching.gamma])
+        self._inv_s_radius = [1.0 / r for r in c.s_radius]
+        w = sliding_surface_weights(c.lam, n)
+        # s_i = sum_m w[m][i] e^(m)_i, delta_i = sum_{m>=1} w[m-1][i] e^(m)_i (eqs 7, 8), as
+        # (weight, index into the flattened error) pairs per output
+        self._s_terms = [[(float(w[m, i]), m * p + i) for m in range(n)] for i in range(p)]
+        self._delta_terms = [[(float(w[m - 1, i]), m * p + i) for m in range(1, n)]
+                             for i in range(p)]
         self.reset()
 
     # --- inspection ----------------------------------------------------------------------------
@@ -139,45 +155,93 @@ class Controller:
         """Back to the freshly constructed state (initial thetas, zero integrators, no clock)."""
         p, k = self.p, self.k
         self.theta = self.bank.theta0.copy()
-        self.z = np.zeros(p)
+        self._rate = np.zeros_like(self.theta)
         self.t = None  # time of the last step
         self.steps = 0
-        self._rate = np.zeros_like(self.theta)
-        self._sign_s = np.zeros(p)
-        self.u = np.zeros(k)
-        self.s = np.zeros(p)
-        self.e = np.zeros(p)
-        self.f_hat = np.zeros(p)
-        self.g_hat = np.asarray(self.config.g_hat0, float).copy()
-        self.sigma_min = float(np.linalg.svd(self.g_hat, compute_uv=False)[-1])
-        self._y_reach = np.zeros(len(self.reaching.gamma))
+        self._z = [0.0] * p
+        self._sign_s = [0.0] * p
+        self._u = [0.0] * k
+        self._s = [0.0] * p
+        self._e = [0.0] * p
+        self._y = self.bank.theta0[:, 0].tolist()  # bank outputs (F-hat, G-hat, gain systems)
+        self.sigma_min = float(np.linalg.svd(np.asarray(self.config.g_hat0, float),
+                                             compute_uv=False)[-1])
         self.clipped_count = 0
 
-    _ARRAYS = ("theta", "z", "_rate", "_sign_s", "u", "s", "e", "f_hat", "g_hat", "_y_reach")
+    _LISTS = ("_z", "_sign_s", "_u", "_s", "_e", "_y")
 
     def get_state(self) -> dict:
         """Every theta, integrator, pending rate and counter, as JSON-safe plain data."""
-        st = {name: getattr(self, name).tolist() for name in self._ARRAYS}
-        st.update(t=self.t, steps=self.steps, sigma_min=self.sigma_min,
-                  clipped_count=self.clipped_count, config=self.config.name)
+        st = {name: list(getattr(self, name)) for name in self._LISTS}
+        st.update(theta=self.theta.tolist(), rate=self._rate.tolist(), t=self.t,
+                  steps=self.steps, sigma_min=self.sigma_min, clipped_count=self.clipped_count,
+                  config=self.config.name)
         return st
 
     def set_state(self, state: dict) -> None:
         """Restore a state from :meth:`get_state` (copied: later steps never alias it)."""
         try:
-            arrays = {name: np.array(state[name], float) for name in self._ARRAYS}
+            lists = {name: [float(v) for v in state[name]] for name in self._LISTS}
+            theta = np.array(state["theta"], float)
+            rate = np.array(state["rate"], float)
             t, steps = state["t"], int(state["steps"])
             sigma_min, clipped = float(state["sigma_min"]), int(state["clipped_count"])
         except KeyError as exc:
             raise ValueError(f"state: missing entry {exc.args[0]!r}") from None
-        for name, a in arrays.items():
-            if a.shape != np.shape(getattr(self, name)):
-                raise ValueError(f"state: {name} has shape {a.shape}, expected "
-                                 f"{np.shape(getattr(self, name))} for this configuration")
-        for name, a in arrays.items():
-            setattr(self, name, a)
+        if theta.shape != self.theta.shape or rate.shape != self.theta.shape:
+            raise ValueError(f"state: theta has shape {theta.shape}, expected "
+                             f"{self.theta.shape} for this configuration")
+        for name, v in lists.items():
+            if len(v) != len(getattr(self, name)):
+                raise ValueError(f"state: {name} has {len(v)} values, expected "
+                                 f"{len(getattr(self, name))} for this configuration")
+        for name, v in lists.items():
+            setattr(self, name, v)
+        self.theta, self._rate = theta, rate
         self.t = None if t is None else float(t)
         self.steps, self.sigma_min, self.clipped_count = steps, sigma_min, clipped
+
+    # --- what a user inspects (arrays, copies) --------------------------------------------
+
+    @property
+    def u(self) -> np.ndarray:
+        """The control of the last step, ``(k,)``."""
+        return np.array(self._u)
+
+    @property
+    def s(self) -> np.ndarray:
+        """Sliding surface (eq. 7) at the last step, ``(p,)``."""
+        return np.array(self._s)
+
+    @property
+    def e(self) -> np.ndarray:
+        """Tracking error ``x_d - x`` at the last step, ``(p,)``."""
+        return np.array(self._e)
+
+    @property
+    def z(self) -> np.ndarray:
+        """``z_i = integral sign(s_i) dt`` (DESIGN.md), ``(p,)``."""
+        return np.array(self._z)
+
+    @property
+    def f_hat(self) -> np.ndarray:
+        """F-hat (eq. 6) at the last step, ``(p,)``."""
+        return np.array(self._y[: self.p])
+
+    @property
+    def g_hat(self) -> np.ndarray:
+        """G-hat (eq. 6) at the last step, ``(p, k)``."""
+        p, k = self.p, self.k
+        return np.array(self._y[p: p + p * k]).reshape(p, k)
+
+    @property
+    def gains(self) -> np.ndarray:
+        """Super-twisting gains ``[a_i, b_i]`` at the last step (FSMC: ``[mu_i, 0]``)."""
+        return np.array(self.gain_values())
+
+    def gain_values(self) -> list:
+        """:attr:`gains` as a list of ``[a_i, b_i]`` pairs (no numpy; for FMU adapters)."""
+        return self.reaching.gains(self._s, self._y[self.p + self.p * self.k:])
 
     # --- the control step ----------------------------------------------------------------------
 
@@ -203,78 +267,85 @@ class Controller:
             For a wrong shape, a non-finite value (unless ``on_invalid="hold"``) or a decreasing
             ``t``; the controller's state is left exactly as it was.
         """
-        n, p, k = self.n, self.p, self.k
+        n, p = self.n, self.p
         x = np.asarray(x, float)
         ref = np.asarray(ref, float)
         if x.shape != (n * p,):
             raise ValueError(f"x: expected shape ({n * p},), got {x.shape}")
         if ref.shape != ((n + 1) * p,):
             raise ValueError(f"ref: expected shape ({(n + 1) * p},), got {ref.shape}")
-        # one reduction tells finite inputs apart (an overflow to inf is sorted out below)
-        if not math.isfinite(t + float(x @ x) + float(ref @ ref)):
+        return np.array(self.step_values(t, x.tolist(), ref.tolist()))
+
+    def step_values(self, t: float, x: list, ref: list) -> list:
+        """:meth:`step` on plain lists of floats (checked for length); returns ``u`` as a list."""
+        n, p, k = self.n, self.p, self.k
+        if len(x) != n * p or len(ref) != (n + 1) * p:
+            raise ValueError(f"x, ref: expected {n * p} and {(n + 1) * p} values, got "
+                             f"{len(x)} and {len(ref)}")
+        # one sum tells finite inputs apart (an overflow to inf is sorted out below)
+        if not math.isfinite(t + math.fsum(x) + math.fsum(ref)):
             bad = self._first_non_finite(t, x, ref)
             if bad is not None:
                 if self.config.on_invalid == "hold":
-                    return self.u.copy()
+                    return list(self._u)
                 raise ValueError(f"{bad}: expected a finite value")
         dt = 0.0 if self.t is None else t - self.t
         if dt < 0:
             raise ValueError(f"t: expected t >= {self.t} (the last step), got {t}")
-
-        # Forward Euler over the elapsed period, into new arrays (committed only on success).
         cfg = self.config
+
+        # Forward Euler over the elapsed period, into new objects (committed only on success).
         theta = self.theta + dt * self._rate
         if cfg.theta_bound is not None:
             theta = np.clip(theta, -cfg.theta_bound, cfg.theta_bound)
-        z = self.z + dt * self._sign_s
+        z = [zi + dt * si for zi, si in zip(self._z, self._sign_s)]
 
-        err = (ref[: n * p] - x).reshape(n, p)  # e^(m) = x_d^(m) - x^(m), m = 0..n-1
-        ws = self._weights * err
-        s = ws.sum(axis=0)
-        delta = (self._weights[:-1] * err[1:]).sum(axis=0) if n > 1 else 0.0
-        s_adapt = s if cfg.dead_zone == 0 else np.where(np.abs(s) < cfg.dead_zone, 0.0, s)
+        err = [r - xi for r, xi in zip(ref, x)]  # e^(m)_i = x_d^(m)_i - x^(m)_i, m < n
+        s = [sum([w * err[j] for w, j in terms]) for terms in self._s_terms]
+        delta = [sum([w * err[j] for w, j in terms]) for terms in self._delta_terms]
+        dz = cfg.dead_zone
+        s_adapt = s if dz == 0 else [0.0 if abs(si) < dz else si for si in s]
 
-        y, xi, clipped = self.bank.evaluate(np.concatenate([x, s * self._inv_s_radius]), theta)
-        f_hat = y[:p]
-        g_hat = y[p: p + p * k].reshape(p, k)
-        y_reach = y[p + p * k:]
-        u_st, factor_r = self.reaching.evaluate(s, z, y_reach, s_adapt)
-        u, sigma_min = pinv_apply(g_hat, ref[n * p:] - f_hat + delta - u_st)
+        v = np.array(x + [si * ri for si, ri in zip(s, self._inv_s_radius)])
+        y_arr, xi, clipped = self.bank.evaluate(v, theta)
+        y = y_arr.tolist()
+        pk = p * k
+        u_st, factor_r = self.reaching.evaluate(s, z, y[p + pk:], s_adapt)
+        rhs = [r - f + d - us for r, f, d, us in zip(ref[n * p:], y[:p], delta, u_st)]
+        u = None
+        if p == k == 2:
+            u, sigma_min = _pinv_2x2(*y[2:6], *rhs)
+        if u is None:
+            u, sigma_min = pinv_apply(y_arr[p: p + pk].reshape(p, k), rhs)
         if cfg.u_max is not None:
-            u = np.clip(u, -cfg.u_max, cfg.u_max)
-        if not math.isfinite(float(u @ u)):
-            raise ValueError(f"u: the control is not finite ({u.tolist()}); G-hat sigma_min = "
+            u = [min(max(uj, -cfg.u_max), cfg.u_max) for uj in u]
+        if not math.isfinite(math.fsum(u)):
+            raise ValueError(f"u: the control is not finite ({u}); G-hat sigma_min = "
                              f"{sigma_min}")
 
         # Rates of eq. 13 (f: -gamma_f s_i xi; g: -gamma_g s_i u_j xi) and of the reaching law
         # (eq. 24), applied over the next period.
-        factor = np.concatenate([s_adapt, np.outer(s_adapt, u).ravel(), factor_r])
-        rate = (self._gamma * factor)[:, None] * xi
-        rate = -rate if cfg.leakage == 0 else -rate - cfg.leakage * (theta - self.bank.theta0)
+        factor = s_adapt + [si * uj for si in s_adapt for uj in u] + factor_r
+        rate = (self._neg_gamma * np.array(factor))[:, None] * xi
+        if cfg.leakage > 0:
+            rate -= cfg.leakage * (theta - self.bank.theta0)
 
-        self.theta, self.z, self._rate = theta, z, rate
-        self._sign_s = np.sign(s)
+        self.theta, self._rate, self._z = theta, rate, z
+        self._sign_s = [(si > 0) - (si < 0) for si in s]
         self.t = float(t)
         self.steps += 1
-        self.u, self.s, self.e = u, s, err[0]
-        self.f_hat, self.g_hat, self.sigma_min = f_hat, g_hat, sigma_min
-        self._y_reach = y_reach
-        self.clipped_count = clipped
-        return u.copy()
-
-    @property
-    def gains(self) -> np.ndarray:
-        """Super-twisting gains ``[a_i, b_i]`` at the last step (FSMC: ``[mu_i, 0]``)."""
-        return self.reaching.gains(self.s, self._y_reach)
+        self._u, self._s, self._e, self._y = u, s, err[:p], y
+        self.sigma_min, self.clipped_count = sigma_min, clipped
+        return list(u)
 
     @staticmethod
     def _first_non_finite(t, x, ref) -> str | None:
         if not math.isfinite(t):
             return "t"
-        if not np.all(np.isfinite(x)):
-            return f"x[{int(np.flatnonzero(~np.isfinite(x))[0])}]"
-        if not np.all(np.isfinite(ref)):
-            return f"ref[{int(np.flatnonzero(~np.isfinite(ref))[0])}]"
+        for name, values in (("x", x), ("ref", ref)):
+            for i, v in enumerate(values):
+                if not math.isfinite(v):
+                    return f"{name}[{i}]"
         return None
 
 

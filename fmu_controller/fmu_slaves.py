@@ -21,8 +21,6 @@ import json
 import math
 from typing import Any, ClassVar
 
-import numpy as np
-
 from .fmi_adapter import FmiAdapter, FmuFailure, Var, check_finite
 
 __all__ = [
@@ -218,7 +216,8 @@ class ControllerSlave(FmiAdapter):
                            description=f"sliding-surface slope lambda_{i + 1} (eq. 7), > 0"))
         for i in range(p):
             out.append(Var(f"gamma_f[{i + 1}]", "Real", "parameter", float(cfg.gamma_f[i]),
-                           unit="1", min=0.0, description=f"adaptation rate of F-hat_{i + 1} (eq. 13), >= 0"))
+                           unit="1", min=0.0,
+                           description=f"adaptation rate of F-hat_{i + 1} (eq. 13), >= 0"))
         for i in range(p):
             for j in range(k):
                 out.append(Var(f"gamma_g[{i + 1},{j + 1}]", "Real", "parameter",
@@ -357,20 +356,19 @@ class ControllerSlave(FmiAdapter):
             rs.append(x)
         ctrl = self.ctrl
         try:
-            u = ctrl.step(t, np.array(xs), np.array(rs))
+            u = ctrl.step_values(t, xs, rs)
         except ValueError as exc:
             raise FmuFailure(f"controller step failed: {exc}") from exc
-        u = [float(x) for x in u]
         for name, x in zip(self._u_names, u):
             if not math.isfinite(x):
                 raise FmuFailure(f"the controller produced a non-finite output {name} = {x!r}")
             v[name] = x
-        s = ctrl.s
-        e = ctrl.e
-        gains = ctrl.gains
+        s = ctrl.s.tolist()
+        e = ctrl.e.tolist()
+        gains = ctrl.gain_values()
         for i in range(len(self._s_names)):
-            v[self._s_names[i]] = float(s[i])
-            v[self._e_names[i]] = float(e[i])
+            v[self._s_names[i]] = s[i]
+            v[self._e_names[i]] = e[i]
             v[self._a_names[i]] = float(gains[i][0])
             v[self._b_names[i]] = float(gains[i][1])
         v["sigma_min_G"] = float(ctrl.sigma_min)

@@ -18,6 +18,8 @@ turns their outputs into ``u_ST`` and says how its parameters adapt.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .bank import BankSystem
@@ -41,32 +43,39 @@ class ReachingLaw:
         """The law's fuzzy systems; ``s_slot`` is the bank input index of ``s_1 / s_radius_1``."""
         return []
 
-    def evaluate(self, s: np.ndarray, z: np.ndarray, y: np.ndarray, s_adapt: np.ndarray):
-        """``(u_st (p,), factor (rows,))`` at ``s`` and ``z = integral sign(s)``.
+    def evaluate(self, s: list, z: list, y: list, s_adapt: list) -> tuple[list, list]:
+        """``(u_st, factor)`` (lists of ``p`` and of the law's rows) at ``s`` and ``z``.
+
+        ``z = integral sign(s) dt``. All arguments are lists of floats.
 
         ``y`` holds the outputs of the law's fuzzy systems; ``s_adapt`` is ``s`` with the dead zone
         applied, used in the adaptation laws.
         """
         raise NotImplementedError  # pragma: no cover
 
-    def gains(self, s: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """The super-twisting gains ``[a_i, b_i]`` (``(p, 2)``) in effect at ``s``."""
+    def gains(self, s: list, y: list) -> list:
+        """The super-twisting gains ``[a_i, b_i]`` (``p`` pairs) in effect at ``s``."""
         raise NotImplementedError  # pragma: no cover
 
 
-_NO_FACTOR = np.zeros(0)
+_NO_FACTOR: list = []
+
+
+def _sign(v: float) -> float:
+    return (v > 0) - (v < 0)
 
 
 class SuperTwisting(ReachingLaw):
     """Fixed-gain super-twisting law of the FSTC baseline (eq. 35, with ``sign(s)``)."""
 
     def __init__(self, alpha, beta) -> None:
-        self.alpha = np.asarray(alpha, float)
-        self.beta = np.asarray(beta, float)
-        self._gains = np.column_stack([self.alpha, self.beta])
+        self._alpha = [float(a) for a in alpha]
+        self._beta = [float(b) for b in beta]
+        self._gains = [[a, b] for a, b in zip(self._alpha, self._beta)]
 
     def evaluate(self, s, z, y, s_adapt):
-        return -self.alpha * z - self.beta * np.sqrt(np.abs(s)) * np.sign(s), _NO_FACTOR
+        return ([-a * zi - b * math.sqrt(abs(si)) * _sign(si)
+                 for a, b, zi, si in zip(self._alpha, self._beta, z, s)], _NO_FACTOR)
 
     def gains(self, s, y):
         return self._gains
@@ -76,11 +85,11 @@ class SignLaw(ReachingLaw):
     """Sign reaching law of the FSMC baseline (eq. 34)."""
 
     def __init__(self, mu) -> None:
-        self.mu = np.asarray(mu, float)
-        self._gains = np.column_stack([self.mu, np.zeros_like(self.mu)])
+        self._mu = [float(m) for m in mu]
+        self._gains = [[m, 0.0] for m in self._mu]
 
     def evaluate(self, s, z, y, s_adapt):
-        return -self.mu * np.sign(s), _NO_FACTOR
+        return [-m * _sign(si) for m, si in zip(self._mu, s)], _NO_FACTOR
 
     def gains(self, s, y):
         return self._gains
@@ -107,15 +116,16 @@ class FuzzySuperTwisting(ReachingLaw):
 
     def evaluate(self, s, z, y, s_adapt):
         p = self.p
-        root = np.sqrt(np.abs(s))
-        u = y[:p] * z + y[p:] * root
-        return u, np.concatenate([s_adapt * z, s_adapt * root])
+        root = [math.sqrt(abs(si)) for si in s]
+        u = [ya * zi + yb * ri for ya, yb, zi, ri in zip(y[:p], y[p:], z, root)]
+        return u, [sa * zi for sa, zi in zip(s_adapt, z)] + [sa * ri for sa, ri in
+                                                             zip(s_adapt, root)]
 
     def gains(self, s, y):
         """``[a_i, b_i]`` of the standard law ``-a z - b |s|^0.5 sign(s)`` matching eq. 21:
         ``a_i = -(xi_a . theta_a)``, ``b_i = -(xi_b . theta_b) sign(s_i)`` (``sign(0) = +1``)."""
         p = self.p
-        return np.column_stack([-y[:p], -y[p:] * np.where(s >= 0, 1.0, -1.0)])
+        return [[-ya, -yb if si >= 0 else yb] for ya, yb, si in zip(y[:p], y[p:], s)]
 
 
 def make_reaching_law(config) -> ReachingLaw:
