@@ -51,7 +51,7 @@ _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 _NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,63}$")
 
 __all__ = ["STANDARD_FMUS", "build_all", "build_fmu", "ensure_built", "load_toml", "main",
-           "recorded_source_hash", "source_hash"]
+           "outdated", "recorded_source_hash", "source_hash"]
 
 
 def _package_files(package: str) -> list[Path]:
@@ -168,8 +168,13 @@ def build_fmu(name: str, out: str | Path, cls: str | None = None,
         Generic controller configuration (the parsed TOML, see the README): builds a
         ``GenericController`` FMU.
     """
+    import pythonfmu
     from pythonfmu import FmuBuilder
 
+    if not (Path(pythonfmu.__file__).parent / "resources" / "binaries").is_dir():
+        # an FMU loaded in this process put its bundled copy of pythonfmu (no binaries) first
+        raise RuntimeError(f"pythonfmu imported from {pythonfmu.__file__} has no binaries (an "
+                           "FMU's bundled copy?); build FMUs in a fresh process")
     if not _NAME_RE.match(name):
         raise ValueError(f"FMU name {name!r} must match {_NAME_RE.pattern}")
     if config is not None:
@@ -251,19 +256,27 @@ def recorded_source_hash(fmu: str | Path) -> str | None:
     return None if build is None else build.get("source_sha256")
 
 
-def ensure_built(out: str | Path, names: list[str] | None = None) -> list[Path]:
-    """Build the standard FMUs of ``names`` that are missing from ``out`` or stale.
-
-    Stale: the FMU's recorded source hash differs from that of the current sources. Returns the
-    FMUs that were (re)built.
-    """
+def outdated(out: str | Path, names: list[str] | None = None) -> list[str]:
+    """The standard FMUs of ``names`` missing from ``out`` or stale (their recorded source hash
+    differs from that of the current sources)."""
     out = Path(out)
-    rebuilt = []
-    for name in names or list(STANDARD_FMUS):
-        path = out / f"{name}.fmu"
-        if not path.is_file() or recorded_source_hash(path) != source_hash(name):
-            rebuilt.append(build_fmu(name, out))
-    return rebuilt
+    return [n for n in names or list(STANDARD_FMUS)
+            if recorded_source_hash(out / f"{n}.fmu") != source_hash(n)]
+
+
+def ensure_built(out: str | Path, names: list[str] | None = None) -> list[Path]:
+    """Build the standard FMUs of ``names`` that are missing from ``out`` or stale, in a child
+    process (a process that has loaded one of these FMUs imports the FMU's own pythonfmu copy,
+    which cannot build). Returns the FMUs that were (re)built."""
+    todo = outdated(out, names)
+    if todo:
+        import subprocess
+
+        proc = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--out", str(out),
+                               "--only", *todo], capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise RuntimeError(f"building {', '.join(todo)} failed: {proc.stderr.strip()}")
+    return [Path(out) / f"{n}.fmu" for n in todo]
 
 
 def build_all(out: str | Path = "dist", only: list[str] | None = None) -> list[Path]:

@@ -23,6 +23,7 @@ GROUPS = {
     "plant": "bench.plant_cases",
     "fmu": "bench.fmu_cases",
     "master": "bench.master_cases",
+    "campaign": "bench.campaign_cases",
 }
 
 

@@ -65,6 +65,7 @@ __all__ = [
 ]
 
 STATUS_NAMES = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+_STOP_CODE = 1_000_000  # loop return codes from here on: a stop_if condition held
 _WHAT = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal", "output", "fmi2SetInteger",
          "fmi2GetInteger", "fmi2SetBoolean", "fmi2GetBoolean")
 
@@ -84,7 +85,7 @@ class RunResult:
         (float64 for Real, int32 for Integer, bool for Boolean), like fmpy's results; on failure
         the rows recorded before it.
     status : str
-        ``"ok"`` or ``"failed"``.
+        ``"ok"``, ``"failed"`` or ``"stopped"`` (a ``stop_if`` condition held).
     error : str or None
         Failure message: component, time, FMI status and the FMU's last log lines.
     wall_s : float
@@ -554,6 +555,7 @@ class Master:
         decimate: int = 1,
         quiet: bool = True,
         start_time: float | None = None,
+        stop_if: Mapping[str, float] | None = None,
     ) -> RunResult:
         """Run the system once (instantiate, parametrise, initialise, step, free).
 
@@ -573,6 +575,10 @@ class Master:
             No progress bar (otherwise one appears on a terminal after one second of run).
         start_time : float, optional
             Start time (default: the SSD's, else 0).
+        stop_if : mapping, optional
+            ``"Comp.var"`` (a Real output) -> limit: the run stops after the first step at which
+            ``|value| > limit`` (checked every step), with ``status == "stopped"``; the row of
+            that step is recorded. Campaigns use it to stop diverging runs.
 
         Returns
         -------
@@ -617,6 +623,19 @@ class Master:
                                   f"variability {v.variability}, initial {v.initial})")
             settings[comp].append((v, _convert(v, value, key)))
         rec = self._record_list(record)
+        stops = []
+        for key, limit in (stop_if or {}).items():
+            comp, _, vname = key.partition(".")
+            if comp not in self.units or not vname:
+                raise MasterError(f"stop_if {key!r}: unknown component {comp!r}")
+            v = self.units[comp].var(vname, f"stop_if {key}")
+            if v.type != "Real" or v.causality != "output":
+                raise MasterError(f"stop_if {key}: expected a Real output")
+            if not float(limit) > 0:
+                raise MasterError(f"stop_if {key}: limit must be > 0, got {limit!r}")
+            if all(not (c == comp and x is v) for c, x in rec):
+                rec.append((comp, v))
+            stops.append((key, comp, v, float(limit)))
         plan = _Plan(self, rec)
 
         t_init = time.perf_counter()
@@ -648,7 +667,8 @@ class Master:
             rec_r[0] = plan.np_bus["Real"]
             rec_i[0] = plan.np_bus["Integer"]
             rec_b[0] = plan.np_bus["Boolean"]
-            loop = plan.compile(t0, h, decimate, rec_r, rec_i, rec_b)
+            loop = plan.compile(t0, h, decimate, rec_r, rec_i, rec_b,
+                                [(plan.pos[(c, v.name)], lim) for _, c, v, lim in stops])
             init_s = time.perf_counter() - t_init
 
             wall0 = time.perf_counter()
@@ -678,6 +698,17 @@ class Master:
             data = plan.structured(rec_r[:row], rec_i[:row], rec_b[:row], t0, h, decimate)
             result = RunResult(data=data, wall_s=wall, steps=k, init_s=init_s, step_size=h,
                                algorithm=self.algorithm, order=self.order)
+            if fail is not None and fail[0] >= _STOP_CODE:
+                key, comp, v, limit = stops[fail[0] - _STOP_CODE]
+                tk = t0 + (fail[1] + 1) * h
+                value = float(plan.np_bus["Real"][plan.pos[(comp, v.name)]])
+                result.steps = fail[1] + 1
+                result.status = "stopped"
+                result.error = f"stop condition: |{key}| = {value:.6g} > {limit:g} at t={tk:.9g}"
+                result.failure = {"component": comp, "time": tk, "function": "stop_if",
+                                  "status": "stopped", "variable": key, "value": value,
+                                  "log": []}
+                fail = None
             if fail is not None:
                 code, kf = fail
                 comp_i, what, status = code // 100, (code // 10) % 10, code % 10
@@ -923,13 +954,15 @@ class _Plan:
         return [f"{u.name}.{v.name}" for v, x in zip(lst, vals) if not math.isfinite(x)]
 
     # ---------------------------------------------------------------- code generation
-    def compile(self, t0: float, h: float, decimate: int, rec_r, rec_i, rec_b):
+    def compile(self, t0: float, h: float, decimate: int, rec_r, rec_i, rec_b,
+                stops: Sequence[tuple[int, float]] = ()):
         """Generate the per-period loop as straight-line Python for this system.
 
         The generated function ``loop(k0, k1, row)`` steps periods k0..k1-1 and returns
         ``(code, k, row)``: code -1 when all went well, else ``(unit*10 + what)*10 + status``
         (what: 0 set, 1 doStep, 2 get, 3 NaN, 4..7 Integer/Boolean set/get) with k the period
-        that failed; row is the next free row of the record.
+        that failed, or ``_STOP_CODE + j`` when stop condition j (bus position, limit) held
+        after period k; row is the next free row of the record.
         """
         ns: dict[str, Any] = {"rec_r": rec_r, "rec_i": rec_i, "rec_b": rec_b,
                               "bus_r": self.np_bus["Real"], "bus_i": self.np_bus["Integer"],
@@ -1016,6 +1049,8 @@ class _Plan:
         else:
             body.append(f"if (k + 1) % {decimate} == 0:")
             body += ["    " + s for s in store]
+        for j, (pos, limit) in enumerate(stops):
+            body.append(f"if abs(bus_r[{pos}]) > {limit!r}: return {_STOP_CODE + j}, k, row")
 
         names = sorted(ns)
         lines.append("def _make(" + ", ".join(names) + "):")

@@ -217,3 +217,17 @@ def test_generated_loop_has_no_per_step_lookups(fmus):
     finally:
         for u in plan.units:
             u.free(False)
+
+
+def test_stop_if_stops_after_the_first_step_past_the_limit(fmus):
+    m = Master(chain(fmus, 1), step=0.01)
+    r = m.run(stop_time=1.0, stop_if={"Src.y": 0.305}, record=["A.y"])
+    assert r.status == "stopped" and not r.ok
+    assert r.steps == 31  # y = t after the step: 0.31 is the first value above 0.305
+    assert r.data["Src.y"][-1] == pytest.approx(0.31) and len(r.data) == 32
+    assert r.failure["variable"] == "Src.y" and "0.305" in r.error
+    assert m.run(stop_time=1.0, stop_if={"Src.y": 5.0}).status == "ok"
+    with pytest.raises(MasterError, match="stop_if A.u: expected a Real output"):
+        m.run(stop_time=1.0, stop_if={"A.u": 1.0})
+    with pytest.raises(MasterError, match="limit must be > 0"):
+        m.run(stop_time=1.0, stop_if={"Src.y": 0.0})
