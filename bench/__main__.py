@@ -1,14 +1,18 @@
 """``python -m bench [--out FILE] [--only GROUP ...] [--repeats N]``: run the benchmarks.
 
-Each case is timed as the median over ``repeats`` of the mean of ``n_inner`` calls; a case with a
-peer (the same work done by another library) has the peer timed in the same run and the ratio
-reported. Prints a table and writes JSON (default ``bench/results.json``).
+A case is ``(name, fn, n_inner)``: one call of ``fn`` performs ``n_inner`` of the named
+operations. It is timed as the median over ``repeats`` of (time of a batch of calls) / (calls x
+n_inner), the batch size chosen so that a batch lasts about 0.1 s. A case with a peer (the same
+work done by another library) has the peer timed in the same run and the ratio reported; a case
+without ``fn`` carries figures it measured itself. Prints a table and writes JSON (default
+``bench/results.json``).
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import inspect
 import json
 import platform
 import statistics
@@ -27,15 +31,18 @@ GROUPS = {
 }
 
 
-def time_call(fn, n_inner: int, repeats: int) -> float:
-    """Median over ``repeats`` of the mean time of one call, in microseconds."""
-    fn()  # warm-up
+def time_call(fn, n_inner: int, repeats: int, batch_s: float = 0.1) -> float:
+    """Median over ``repeats`` batches of the time of one operation, in microseconds."""
+    t0 = time.perf_counter()
+    fn()  # warm-up, and a first estimate of the cost of a call
+    once = max(time.perf_counter() - t0, 1e-7)
+    calls = max(1, int(batch_s / once))
     samples = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        for _ in range(n_inner):
+        for _ in range(calls):
             fn()
-        samples.append((time.perf_counter() - t0) / n_inner * 1e6)
+        samples.append((time.perf_counter() - t0) / (calls * n_inner) * 1e6)
     return statistics.median(samples)
 
 
@@ -47,12 +54,10 @@ def _normalise(case) -> dict:
 
 
 def load_cases(group: str, workdir: Path) -> list[dict]:
-    module = importlib.import_module(GROUPS[group])
-    try:
-        raw = module.cases(workdir) if "workdir" in module.cases.__code__.co_varnames[:1] \
-            or module.cases.__code__.co_argcount == 1 else module.cases()
-    except TypeError:
-        raw = module.cases()
+    """The cases of one group; ``cases(workdir)`` gets a scratch folder when it takes one."""
+    cases = importlib.import_module(GROUPS[group]).cases
+    takes_dir = len(inspect.signature(cases).parameters) > 0
+    raw = cases(workdir / group) if takes_dir else cases()
     return [_normalise(c) for c in raw]
 
 

@@ -28,5 +28,5 @@ def _stepper(name: str):
 
 
 def cases():
-    return [(f"controller step {name}", _stepper(name), 2000)
+    return [(f"controller step {name}", _stepper(name), 1)
             for name in ("IT2-AFSTC", "FSTC", "FSMC")]

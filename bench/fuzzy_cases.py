@@ -1,6 +1,6 @@
 """Benchmark cases of the fuzzy core: the paper's F-hat, batched small systems, type reduction.
 
-Each case is ``(name, fn, n_inner)``; a case with a peer (the same work done by pyit2fls) is a
+Each case is ``(name, fn, n_inner)`` (one call of fn = n_inner operations); a case with a peer (the same work done by pyit2fls) is a
 dict with ``peer=(name, fn, n_inner)`` so the runner times both in the same run.
 """
 
@@ -93,12 +93,12 @@ def iteration_counts() -> dict:
 def cases():
     out = [
         {"name": "F-hat 81 rules x 2 outputs: firing+KM+xi (FuzzyBank)", "fn": _fhat_bank(),
-         "n_inner": 2000,
-         "peer": ("pyit2fls IT2TSK, KM, same F-hat", _fhat_pyit2fls(), 20)},
-        ("F-hat 81 rules x 2 outputs (AdaptiveFuzzySystem, cold KM)", _fhat_reference(), 1000),
-        ("B=4 outputs of a 9-rule system (G-hat)", _batched(9), 3000),
-        ("B=4 outputs of a 3-rule system", _batched(3), 3000),
+         "n_inner": 1,
+         "peer": ("pyit2fls IT2TSK, KM, same F-hat", _fhat_pyit2fls(), 1)},
+        ("F-hat 81 rules x 2 outputs (AdaptiveFuzzySystem, cold KM)", _fhat_reference(), 1),
+        ("B=4 outputs of a 9-rule system (G-hat)", _batched(9), 1),
+        ("B=4 outputs of a 3-rule system", _batched(3), 1),
     ]
-    out += [(f"type_reduce 81 rules x 2, method={m}", _type_reduce(m), 1000)
+    out += [(f"type_reduce 81 rules x 2, method={m}", _type_reduce(m), 1)
             for m in EXACT_METHODS + ("nt", "bmm")]
     return out

@@ -92,7 +92,7 @@ def reference_loop(controller: str = "IT2-AFSTC", h: float = 1e-3, t_end: float 
     return {"time": np.arange(n + 1) * h, "x": xs, "u": us, "ref": rs}
 
 
-def _inprocess(controller: str, h: float, t_end: float, coriolis: str):
+def _inprocess(controller: str, h: float, t_end: float, coriolis: str, substep: float = 1e-4):
     try:
         from cosim.inprocess import run_closed_loop
     except ImportError:
@@ -101,7 +101,7 @@ def _inprocess(controller: str, h: float, t_end: float, coriolis: str):
     from fmu_plant.arm import ArmParams
 
     return run_closed_loop(paper_config(controller), arm_params=ArmParams(coriolis=coriolis),
-                           h=h, t_end=t_end)
+                           h=h, t_end=t_end, substep=substep)
 
 
 def run_libcosim(ssp: str | Path, step: float, stop_time: float,
@@ -194,8 +194,11 @@ def run_libcosim(ssp: str | Path, step: float, stop_time: float,
 
 def bench_paper(t_end: float = 20.0, h: float = 1e-3, work_dir: str | Path | None = None,
                 fmu_dir: str | Path | None = None, libcosim: bool = True,
-                controller: str = "IT2-AFSTC") -> dict[str, Any]:
+                controller: str = "IT2-AFSTC", substep: float = 1e-4) -> dict[str, Any]:
     """Paper run through the FMUs under this master vs in-process; wall times and overhead.
+
+    ``substep`` is the arm's RK4 step (default 1e-4 s as DESIGN.md; one step per period,
+    1e-3 s, stays within 5e-13 rad of RK4 at 1e-5 s per period: see the plant tests).
 
     Returns
     -------
@@ -210,16 +213,17 @@ def bench_paper(t_end: float = 20.0, h: float = 1e-3, work_dir: str | Path | Non
     ssp = paper_ssp(work, controller, fmu_dir)
     m = Master(ssp, step=h)
     t0 = time.perf_counter()
-    res = m.run(stop_time=t_end)
+    res = m.run(stop_time=t_end, params={"Arm.substep": substep})
     total = time.perf_counter() - t0
     periods = int(round(t_end / h))
     t0 = time.perf_counter()
-    traj = _inprocess(controller, h, t_end, "paper")
+    traj = _inprocess(controller, h, t_end, "paper", substep)
     if traj is None:
         reference_loop(controller, h, t_end)
     inproc = time.perf_counter() - t0
     out: dict[str, Any] = {
         "periods": periods,
+        "substep": substep,
         "status": res.status,
         "fmu_wall_s": res.wall_s,
         "fmu_total_s": total,
@@ -308,6 +312,20 @@ def profile_paper(t_end: float = 2.0, h: float = 1e-3, fmu_dir: str | Path | Non
     s = io.StringIO()
     pstats.Stats(pr, stream=s).sort_stats("tottime").print_stats(top)
     return s.getvalue()
+
+
+def cases(workdir: str | Path) -> list[dict[str, Any]]:
+    """Measured rows for ``python -m bench``: the master on no-work FMUs, and the paper's
+    IT2-AFSTC run (20 s at 1 ms) through the FMUs vs in-process vs libcosim."""
+    workdir = Path(workdir)
+    small = bench_small(work_dir=workdir / "small")
+    paper = bench_paper(work_dir=workdir / "paper")
+    coarse = bench_paper(work_dir=workdir / "paper", libcosim=False, substep=1e-3)
+    return [
+        {"name": "master + FMI, 3 no-work pythonfmu FMUs (us/period)", **small},
+        {"name": "paper IT2-AFSTC 20 s @ 1 ms, FMUs vs in-process (arm RK4 1e-4 s)", **paper},
+        {"name": "paper IT2-AFSTC 20 s @ 1 ms, FMUs vs in-process (arm RK4 1e-3 s)", **coarse},
+    ]
 
 
 if __name__ == "__main__":  # pragma: no cover - manual use

@@ -260,3 +260,24 @@ def test_bad_inputs():
     assert sim.t == 0.0 and np.array_equal(sim.x, [1.2, 0.4, 0.0, 0.0])  # unchanged
     with pytest.raises(ValueError, match="state"):
         sim.set_state({"t": 0.0, "x": [1.0, float("nan"), 0.0, 0.0]})
+
+
+def test_coarser_rk4_replays_each_period_within_1e9_rad_of_rk4_at_1e5():
+    """The integrator criterion of the master benchmark, per control period: from each
+    recorded state x(t_k) under the recorded u_k, RK4 at the default 1e-4 s and at 1e-3 s (one
+    step per period) land within 1e-9 rad of RK4 at 1e-5 s. (Over a whole run an open-loop
+    replay cannot stay that close for any integrator: the upright arm is unstable.)"""
+    from cosim.inprocess import run_closed_loop
+
+    params = ArmParams(coriolis="paper")
+    tr = run_closed_loop("IT2-AFSTC", params, t_end=1.0)
+    x = np.column_stack([tr.q, tr.dq])
+    worst = {1e-4: 0.0, 1e-3: 0.0}
+    for k in range(0, len(tr), 7):
+        t = k * tr.h
+        fine = ArmSimulator(params, x0=tuple(x[k]), substep=1e-5, t0=t).advance(t, tr.h, tr.u[k])
+        for sub in worst:
+            got = ArmSimulator(params, x0=tuple(x[k]), substep=sub, t0=t).advance(t, tr.h,
+                                                                                 tr.u[k])
+            worst[sub] = max(worst[sub], float(np.abs(got[:2] - fine[:2]).max()))
+    assert worst[1e-4] < 1e-12 and worst[1e-3] < 1e-9, worst
