@@ -1,7 +1,8 @@
 """Benchmark cases of the fuzzy core: the paper's F-hat, batched small systems, type reduction.
 
-Each case is ``(name, fn, n_inner)`` (one call of fn = n_inner operations); a case with a peer (the same work done by pyit2fls) is a
-dict with ``peer=(name, fn, n_inner)`` so the runner times both in the same run.
+Each case is ``(name, fn, n_inner)`` (one call of fn = n_inner operations); a case with a peer
+(the same work done by pyit2fls) is a dict with ``peer=(name, fn, n_inner)`` so the runner times
+both in the same run.
 """
 
 from __future__ import annotations
