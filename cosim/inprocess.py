@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from fmu_plant.arm import ArmParams, ArmSimulator
+from fmu_plant.arm import ArmParams, ArmSimulator, finite_float
 from fmu_plant.reference import SinusoidReference
 
 from .metrics import compute_metrics
@@ -159,16 +159,6 @@ def _make_controller(controller: Any):
     return make_controller(controller)
 
 
-def _finite(name: str, v: Any) -> float:
-    try:
-        f = float(v)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a finite real number, got {v!r}") from exc
-    if not math.isfinite(f):
-        raise ValueError(f"{name} must be a finite real number, got {v!r}")
-    return f
-
-
 def run_closed_loop(
     controller_config: Any,
     arm_params: ArmParams | None = None,
@@ -209,10 +199,10 @@ def run_closed_loop(
         ``status="failed"`` (with ``error``) if the run stopped early on a non-finite value or an
         exception; the arrays keep the complete rows computed before that.
     """
-    hh = _finite("h", h)
+    hh = finite_float("h", h)
     if hh <= 0.0:
         raise ValueError(f"h must be > 0 (range (0, inf)), got {h!r}")
-    te = _finite("t_end", t_end)
+    te = finite_float("t_end", t_end)
     n_steps = round(te / hh)
     if n_steps < 1:
         raise ValueError(f"t_end must be >= h = {hh} (range [h, inf)), got {t_end!r}")

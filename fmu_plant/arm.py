@@ -50,7 +50,8 @@ _sin = math.sin
 _cos = math.cos
 
 
-def _finite_float(name: str, value: Any) -> float:
+def finite_float(name: str, value: Any) -> float:
+    """``float(value)``, or ValueError naming ``name`` when it is not a finite real."""
     try:
         v = float(value)
     except (TypeError, ValueError) as exc:
@@ -67,7 +68,7 @@ def _pair(name: str, value: Any) -> tuple[float, float]:
         raise ValueError(f"{name} must be a pair of finite reals (2,), got {value!r}") from exc
     if len(seq) != 2:
         raise ValueError(f"{name} must be a pair of finite reals (2,), got {value!r}")
-    return (_finite_float(f"{name}[1]", seq[0]), _finite_float(f"{name}[2]", seq[1]))
+    return (finite_float(f"{name}[1]", seq[0]), finite_float(f"{name}[2]", seq[1]))
 
 
 @dataclass(frozen=True)
@@ -122,12 +123,12 @@ class ArmParams:
 
     def __post_init__(self) -> None:
         for name in ("l1", "l2", "m1", "m2"):
-            v = _finite_float(name, getattr(self, name))
+            v = finite_float(name, getattr(self, name))
             if v <= 0.0:
                 raise ValueError(f"{name} must be > 0 (range (0, inf)), got {v!r}")
             object.__setattr__(self, name, v)
         for name in ("g", "dm1", "dm2", "mass_freq", "d_freq"):
-            object.__setattr__(self, name, _finite_float(name, getattr(self, name)))
+            object.__setattr__(self, name, finite_float(name, getattr(self, name)))
         for name in ("d_amp", "d_vel", "d_pos"):
             object.__setattr__(self, name, _pair(name, getattr(self, name)))
         for name in ("mass_variation", "disturbance"):
@@ -268,7 +269,7 @@ def arm_rhs(t: float, x: Sequence[float], u: Sequence[float], params: ArmParams)
     """
     if not isinstance(params, ArmParams):
         raise ValueError(f"params must be an ArmParams, got {type(params).__name__}")
-    tt = _finite_float("t", t)
+    tt = finite_float("t", t)
     xv = _as_vector("x", x, 4)
     uv = _as_vector("u", u, 2)
     return np.array(
@@ -280,7 +281,7 @@ def arm_rhs(t: float, x: Sequence[float], u: Sequence[float], params: ArmParams)
 def arm_mass_matrix(t: float, q: Sequence[float], params: ArmParams) -> np.ndarray:
     """Inertia matrix ``M(q)`` of eq. 30 at time ``t`` (with the mass variation), shape (2, 2)."""
     qv = _as_vector("q", q, 2)
-    m1, m2 = params.masses(_finite_float("t", t))
+    m1, m2 = params.masses(finite_float("t", t))
     mp = m2 * params.l1 * params.l2 * math.cos(qv[0] - qv[1])
     return np.array([[(m1 + m2) * params.l1**2, mp], [mp, m2 * params.l2**2]])
 
@@ -295,7 +296,7 @@ def arm_energy(t: float, x: Sequence[float], params: ArmParams) -> float:
     if not isinstance(params, ArmParams):
         raise ValueError(f"params must be an ArmParams, got {type(params).__name__}")
     xv = _as_vector("x", x, 4)
-    m1, m2 = params.masses(_finite_float("t", t))
+    m1, m2 = params.masses(finite_float("t", t))
     q1, q2, w1, w2 = (float(v) for v in xv)
     l1, l2, g = params.l1, params.l2, params.g
     kin = 0.5 * (
@@ -362,13 +363,13 @@ class ArmSimulator:
             params = ArmParams()
         if not isinstance(params, ArmParams):
             raise ValueError(f"params must be an ArmParams, got {type(params).__name__}")
-        sub = _finite_float("substep", substep)
+        sub = finite_float("substep", substep)
         if sub <= 0.0:
             raise ValueError(f"substep must be > 0 (range (0, inf)), got {substep!r}")
         self.params = params
         self.substep = sub
         self.x0 = _as_vector("x0", x0, 4).copy()
-        self.t0 = _finite_float("t0", t0)
+        self.t0 = finite_float("t0", t0)
         self._x = tuple(float(v) for v in self.x0)
         self.t = self.t0
 
@@ -399,8 +400,8 @@ class ArmSimulator:
             Non-finite ``t``, ``h <= 0``, wrong shape or non-finite ``u``, or the integration
             diverged (a non-finite state: the message says "diverged"). The state is unchanged.
         """
-        tt = _finite_float("t", t)
-        hh = _finite_float("h", h)
+        tt = finite_float("t", t)
+        hh = finite_float("h", h)
         if hh <= 0.0:
             raise ValueError(f"h must be > 0 (range (0, inf)), got {h!r}")
         try:
@@ -436,7 +437,7 @@ class ArmSimulator:
         """Restore a snapshot of :meth:`get_state` (validated; copies the values)."""
         if not isinstance(state, dict) or "t" not in state or "x" not in state:
             raise ValueError("state must be a dict with keys 't' and 'x'")
-        t = _finite_float("state['t']", state["t"])
+        t = finite_float("state['t']", state["t"])
         x = _as_vector("state['x']", state["x"], 4)
         self._x = tuple(float(v) for v in x)
         self.t = t
@@ -446,6 +447,6 @@ class ArmSimulator:
         if x0 is not None:
             self.x0 = _as_vector("x0", x0, 4).copy()
         if t0 is not None:
-            self.t0 = _finite_float("t0", t0)
+            self.t0 = finite_float("t0", t0)
         self._x = tuple(float(v) for v in self.x0)
         self.t = self.t0

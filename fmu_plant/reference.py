@@ -8,6 +8,8 @@ from typing import Any
 
 import numpy as np
 
+from .arm import finite_float
+
 __all__ = ["SinusoidReference"]
 
 
@@ -62,12 +64,7 @@ class SinusoidReference:
         ValueError
             ``t`` not a finite real.
         """
-        try:
-            tt = float(t)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"t must be a finite real number, got {t!r}") from exc
-        if not math.isfinite(tt):
-            raise ValueError(f"t must be a finite real number, got {t!r}")
+        tt = finite_float("t", t)
         p = self.p
         out = np.empty(3 * p)
         for i in range(p):
