@@ -67,7 +67,8 @@ def paper_ssp(out_dir: str | Path, controller: str = "IT2-AFSTC",
 
 def reference_loop(controller: str = "IT2-AFSTC", h: float = 1e-3, t_end: float = 2.0,
                    coriolis: str = "paper", x0=(1.2, 0.4, 0.0, 0.0),
-                   substep: float = 1e-4) -> dict[str, np.ndarray]:
+                   substep: float | None = None, integrator: str = "dp5"
+                   ) -> dict[str, np.ndarray]:
     """The paper loop in-process (contract timing): t_k = k h; u_k = ctrl.step(t_k, x(t_k),
     ref(t_k)); the arm advances [t_k, t_k+1] with u_k.  Row k: x(t_k), x_d(t_k), u_k."""
     from fmu_controller.controllers import make_controller, paper_config
@@ -75,7 +76,8 @@ def reference_loop(controller: str = "IT2-AFSTC", h: float = 1e-3, t_end: float 
     from fmu_plant.reference import SinusoidReference
 
     ctrl = make_controller(paper_config(controller))
-    sim = ArmSimulator(ArmParams(coriolis=coriolis), x0=list(x0), substep=substep)
+    sim = ArmSimulator(ArmParams(coriolis=coriolis), x0=list(x0), substep=substep,
+                       integrator=integrator)
     ref = SinusoidReference()
     n = int(round(t_end / h))
     xs = np.empty((n + 1, 4))
@@ -92,7 +94,8 @@ def reference_loop(controller: str = "IT2-AFSTC", h: float = 1e-3, t_end: float 
     return {"time": np.arange(n + 1) * h, "x": xs, "u": us, "ref": rs}
 
 
-def _inprocess(controller: str, h: float, t_end: float, coriolis: str, substep: float = 1e-4):
+def _inprocess(controller: str, h: float, t_end: float, coriolis: str,
+               integrator: str = "dp5", substep: float | None = None):
     try:
         from cosim.inprocess import run_closed_loop
     except ImportError:
@@ -101,7 +104,7 @@ def _inprocess(controller: str, h: float, t_end: float, coriolis: str, substep: 
     from fmu_plant.arm import ArmParams
 
     return run_closed_loop(paper_config(controller), arm_params=ArmParams(coriolis=coriolis),
-                           h=h, t_end=t_end, substep=substep)
+                           h=h, t_end=t_end, substep=substep, integrator=integrator)
 
 
 def run_libcosim(ssp: str | Path, step: float, stop_time: float,
@@ -194,11 +197,12 @@ def run_libcosim(ssp: str | Path, step: float, stop_time: float,
 
 def bench_paper(t_end: float = 20.0, h: float = 1e-3, work_dir: str | Path | None = None,
                 fmu_dir: str | Path | None = None, libcosim: bool = True,
-                controller: str = "IT2-AFSTC", substep: float = 1e-4) -> dict[str, Any]:
+                controller: str = "IT2-AFSTC", integrator: str = "dp5",
+                substep: float | None = None) -> dict[str, Any]:
     """Paper run through the FMUs under this master vs in-process; wall times and overhead.
 
-    ``substep`` is the arm's RK4 step (default 1e-4 s as DESIGN.md; one step per period,
-    1e-3 s, stays within 5e-13 rad of RK4 at 1e-5 s per period: see the plant tests).
+    ``integrator``/``substep``: the arm's (default DP5 at 1e-3 s; ``"rk4"``, 1e-4 is
+    DESIGN.md's RK4 setting; see the plant tests for their accuracy).
 
     Returns
     -------
@@ -213,16 +217,20 @@ def bench_paper(t_end: float = 20.0, h: float = 1e-3, work_dir: str | Path | Non
     ssp = paper_ssp(work, controller, fmu_dir)
     m = Master(ssp, step=h)
     t0 = time.perf_counter()
-    res = m.run(stop_time=t_end, params={"Arm.substep": substep})
+    arm = {"Arm.integrator": integrator}
+    if substep is not None:
+        arm["Arm.substep"] = substep
+    res = m.run(stop_time=t_end, params=arm)
     total = time.perf_counter() - t0
     periods = int(round(t_end / h))
     t0 = time.perf_counter()
-    traj = _inprocess(controller, h, t_end, "paper", substep)
+    traj = _inprocess(controller, h, t_end, "paper", integrator, substep)
     if traj is None:
         reference_loop(controller, h, t_end)
     inproc = time.perf_counter() - t0
     out: dict[str, Any] = {
         "periods": periods,
+        "integrator": integrator,
         "substep": substep,
         "status": res.status,
         "fmu_wall_s": res.wall_s,
@@ -320,11 +328,12 @@ def cases(workdir: str | Path) -> list[dict[str, Any]]:
     workdir = Path(workdir)
     small = bench_small(work_dir=workdir / "small")
     paper = bench_paper(work_dir=workdir / "paper")
-    coarse = bench_paper(work_dir=workdir / "paper", libcosim=False, substep=1e-3)
+    rk4 = bench_paper(work_dir=workdir / "paper", libcosim=False, integrator="rk4",
+                      substep=1e-4)
     return [
         {"name": "master + FMI, 3 no-work pythonfmu FMUs (us/period)", **small},
-        {"name": "paper IT2-AFSTC 20 s @ 1 ms, FMUs vs in-process (arm RK4 1e-4 s)", **paper},
-        {"name": "paper IT2-AFSTC 20 s @ 1 ms, FMUs vs in-process (arm RK4 1e-3 s)", **coarse},
+        {"name": "paper IT2-AFSTC 20 s @ 1 ms, FMUs vs in-process (arm DP5 1e-3 s)", **paper},
+        {"name": "paper IT2-AFSTC 20 s @ 1 ms, FMUs vs in-process (arm RK4 1e-4 s)", **rk4},
     ]
 
 

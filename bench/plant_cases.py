@@ -12,7 +12,7 @@ __all__ = ["cases"]
 
 
 def cases() -> list[tuple[str, Callable[[], object], int]]:
-    """Plant benchmark cases: one rhs evaluation; one 1 ms advance at substep 1e-4 (10 RK4)."""
+    """Plant benchmark cases: one rhs evaluation; a 1 ms advance with DP5 and with RK4 1e-4."""
     from fmu_plant.arm import ArmParams, ArmSimulator, _rhs, arm_rhs
 
     params = ArmParams(coriolis="paper")
@@ -29,17 +29,23 @@ def cases() -> list[tuple[str, Callable[[], object], int]]:
     def rhs_public() -> object:
         return arm_rhs(0.3, x, u, params)
 
-    sim = ArmSimulator(params, x0=(1.2, 0.4, 0.0, 0.0), substep=1e-4)
-    state0 = sim.get_state()
     n_adv = 100
 
-    def advance_1ms() -> None:
-        sim.set_state(state0)
-        for i in range(n_adv):
-            sim.advance(i * 1e-3, 1e-3, u)
+    def advancer(integrator: str, substep: float):
+        sim = ArmSimulator(params, x0=(1.2, 0.4, 0.0, 0.0), substep=substep,
+                           integrator=integrator)
+        state0 = sim.get_state()
+
+        def advance_1ms() -> None:
+            sim.set_state(state0)
+            for i in range(n_adv):
+                sim.advance(i * 1e-3, 1e-3, u)
+
+        return advance_1ms
 
     return [
         ("plant.rhs (scalar core, per evaluation)", rhs_inner, n_rhs),
         ("plant.arm_rhs (public, validated)", rhs_public, 1),
-        ("plant.advance 1 ms @ substep 1e-4 (10 RK4 steps)", advance_1ms, n_adv),
+        ("plant.advance 1 ms, DP5 one step (the default)", advancer("dp5", 1e-3), n_adv),
+        ("plant.advance 1 ms, RK4 @ 1e-4 (10 steps)", advancer("rk4", 1e-4), n_adv),
     ]

@@ -40,7 +40,8 @@ class PaperRun:
     h: float = 1e-3
     t_end: float = 20.0
     x0: tuple[float, float, float, float] = (1.2, 0.4, 0.0, 0.0)
-    substep: float = 1e-4
+    substep: float | None = None   # the integrator's default
+    integrator: str = "dp5"
 
     def controller_config(self):
         """``fmu_controller.controllers.paper_config(self.name)``."""
@@ -70,7 +71,7 @@ def run_paper_trajectories(
             progress(f"running {run.name} ({t_end:g} s)")
         out[run.name] = run_closed_loop(
             run.controller_config(), run.arm_params(), None, h=run.h, t_end=t_end, x0=run.x0,
-            substep=run.substep,
+            substep=run.substep, integrator=run.integrator,
         )
     return out
 
@@ -233,7 +234,7 @@ def write_paper_results(
         "plant": f"two-link arm, eqs 30-32, coriolis={r0.coriolis!r} (printed form), mass "
                  "variation and disturbance of section 5.2",
         "control period h (s)": r0.h,
-        "plant RK4 sub-step (s)": r0.substep,
+        "plant integrator": f"{r0.integrator}, largest step {r0.substep or 'default'} s",
         "t_end (s)": t_end,
         "steady state from (s)": ss_start,
         "x0": list(r0.x0),

@@ -166,7 +166,8 @@ def run_closed_loop(
     h: float = 1e-3,
     t_end: float = 20.0,
     x0: tuple[float, float, float, float] = (1.2, 0.4, 0.0, 0.0),
-    substep: float = 1e-4,
+    substep: float | None = None,
+    integrator: str = "dp5",
 ) -> Trajectory:
     """Run the sampled-data closed loop in-process and record every period.
 
@@ -190,8 +191,10 @@ def run_closed_loop(
         co-simulation master records them.
     x0 : (4,) float
         Initial arm state ``[q1, q2, q1', q2']``.
-    substep : float
-        Largest RK4 sub-step of the plant (s), > 0.
+    substep : float, optional
+        Largest internal step of the plant (s), > 0 (default: the integrator's).
+    integrator : ``"dp5"`` (default) or ``"rk4"``
+        The plant's integrator (see :class:`fmu_plant.arm.ArmSimulator`).
 
     Returns
     -------
@@ -211,7 +214,7 @@ def run_closed_loop(
     params = ArmParams() if arm_params is None else arm_params
     ref = SinusoidReference() if reference is None else reference
     ctrl = _make_controller(controller_config)
-    sim = ArmSimulator(params, x0=x0, substep=substep)
+    sim = ArmSimulator(params, x0=x0, substep=substep, integrator=integrator)
     name = str(getattr(getattr(ctrl, "config", None), "name", type(ctrl).__name__))
 
     n_rows = n_steps
@@ -287,5 +290,6 @@ def run_closed_loop(
         error=error,
         wall_s=wall,
         t_end=te,
-        meta={"coriolis": params.coriolis, "substep": float(substep), "x0": list(map(float, x0))},
+        meta={"coriolis": params.coriolis, "integrator": integrator, "substep": sim.substep,
+              "x0": list(map(float, x0))},
     )

@@ -51,10 +51,12 @@ def paper_parameters(run: PaperRun) -> dict[str, Any]:
     cfg = run.controller_config()
     params: dict[str, Any] = {
         "Arm.coriolis_paper": run.coriolis == "paper",
-        "Arm.substep": run.substep,
+        "Arm.integrator": run.integrator,
         "Arm.q0[1]": run.x0[0], "Arm.q0[2]": run.x0[1],
         "Arm.dq0[1]": run.x0[2], "Arm.dq0[2]": run.x0[3],
     }
+    if run.substep is not None:
+        params["Arm.substep"] = run.substep
     gains = {"super_twisting": ("alpha", "beta"), "sign": ("mu",)}.get(cfg.reaching, ())
     for field in gains:
         for i, v in enumerate(getattr(cfg, field)):
@@ -138,7 +140,8 @@ def run_paper_through_fmus(
             stop_time=t_end, params=paper_parameters(run), quiet=progress is None)
         wall = time.perf_counter() - t0
         tr = trajectory_from_result(run.name, result, run.h, t_end,
-                                    {"coriolis": run.coriolis, "substep": run.substep,
+                                    {"coriolis": run.coriolis, "integrator": run.integrator,
+                                     "substep": run.substep,
                                      "x0": list(run.x0), "algorithm": algorithm,
                                      "ssp": ssp.name})
         tr.wall_s = wall

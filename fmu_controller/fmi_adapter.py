@@ -237,6 +237,7 @@ class FmiAdapter(Fmi2Slave):
         self.phase = "instantiated"  # -> "initialization" -> "running"
         self.failed: str | None = None
         self.start_time = 0.0
+        self._grid_step: float | None = None  # the host's nominal step (its first one)
         self.specs: list[Var] = list(self._variables())
         self.spec_by_name: dict[str, Var] = {}
         for spec in self.specs:
@@ -256,6 +257,36 @@ class FmiAdapter(Fmi2Slave):
     def _initialize(self) -> None:
         """Build the model from ``self.v`` parameters; raise FmuFailure on a bad value."""
         raise NotImplementedError
+
+    def _grid_index(self, t: float, h: float) -> int | None:
+        """``k`` when ``t`` is within ``1e-9 h0`` of the grid point ``t0 + k h0``, else None;
+        ``h0`` is the host's first step size."""
+        if self._grid_step is None:
+            self._grid_step = h
+        g = self._grid_step
+        k = round((t - self.start_time) / g)
+        return k if k >= 0 and abs(t - (self.start_time + k * g)) <= 1e-9 * g else None
+
+    def grid_time(self, t: float, h: float) -> float:
+        """The host's time ``t`` as the grid point ``t0 + k h0`` it stands for.
+
+        DESIGN.md: ``t_k = t0 + k h`` is computed, never accumulated. Hosts differ in how they
+        compute it (libcosim counts nanoseconds, so its times and step sizes can be an ulp off
+        ``k h``): a ``t`` within ``1e-9 h0`` of a point of the grid of the host's first step
+        size ``h0`` is taken as that point, so the models see the same times under every master
+        and under the in-process loop. Off the grid (a host that changed its step to a
+        non-multiple) ``t`` is used as given.
+        """
+        k = self._grid_index(t, h)
+        return t if k is None else self.start_time + k * self._grid_step
+
+    def grid_interval(self, t: float, h: float) -> tuple[float, float]:
+        """The step ``[t, t + h]`` on that grid: ``(t0 + k h0, m h0)`` when both ends are grid
+        points ``m`` periods apart, else ``(t, h)`` as given."""
+        k0, k1 = self._grid_index(t, h), self._grid_index(t + h, h)
+        if k0 is None or k1 is None or k1 <= k0:
+            return t, h
+        return self.start_time + k0 * self._grid_step, (k1 - k0) * self._grid_step
 
     def _step(self, t: float, h: float) -> None:
         """Advance one communication step; raise FmuFailure (or anything) on a problem."""

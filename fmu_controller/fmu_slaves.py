@@ -356,7 +356,7 @@ class ControllerSlave(FmiAdapter):
             rs.append(x)
         ctrl = self.ctrl
         try:
-            u = ctrl.step_values(t, xs, rs)
+            u = ctrl.step_values(self.grid_time(t, h), xs, rs)
         except ValueError as exc:
             raise FmuFailure(f"controller step failed: {exc}") from exc
         for name, x in zip(self._u_names, u):

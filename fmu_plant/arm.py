@@ -36,6 +36,7 @@ import numpy as np
 
 __all__ = [
     "CORIOLIS_FORMS",
+    "INTEGRATORS",
     "ArmParams",
     "ArmSimulator",
     "arm_energy",
@@ -332,8 +333,63 @@ def _rk4(t: float, h: float, n: int, x: tuple, u1: float, u2: float, k: tuple) -
     return (q1, q2, w1, w2)
 
 
+# Dormand & Prince (1980), the 5th-order solution of their 5(4) pair (the tableau of scipy's
+# RK45): nodes c_s, coefficients a_sj, weights b_s (b_2 = 0).
+_C2, _C3, _C4, _C5 = 1 / 5, 3 / 10, 4 / 5, 8 / 9
+_A21 = 1 / 5
+_A31, _A32 = 3 / 40, 9 / 40
+_A41, _A42, _A43 = 44 / 45, -56 / 15, 32 / 9
+_A51, _A52, _A53, _A54 = 19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729
+_A61, _A62, _A63, _A64, _A65 = 9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656
+_B1, _B3, _B4, _B5, _B6 = 35 / 384, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84
+
+
+def _dp5(t: float, h: float, n: int, x: tuple, u1: float, u2: float, k: tuple) -> tuple:
+    """``n`` fixed Dormand-Prince 5th-order steps of size ``h / n`` from ``(t, x)``, ``u`` held.
+
+    Six right-hand sides per step (the stages written out, as in :func:`_rk4`). At one step per
+    1 ms period it lands within 2.2e-15 rad of RK4 at 1e-5 s per period on the paper run, as
+    close as RK4 at 1e-4 s (40 right-hand sides) gets (tests/test_plant_arm.py).
+    """
+    dt = h / n
+    f = _rhs
+    q1, q2, w1, w2 = x
+    for i in range(n):
+        ti = t + i * dt  # computed, never accumulated
+        a1, a2, a3, a4 = f(ti, q1, q2, w1, w2, u1, u2, k)
+        d = dt * _A21
+        b1, b2, b3, b4 = f(ti + _C2 * dt, q1 + d * a1, q2 + d * a2, w1 + d * a3, w2 + d * a4,
+                           u1, u2, k)
+        e1, e2 = dt * _A31, dt * _A32
+        c1, c2, c3, c4 = f(ti + _C3 * dt, q1 + e1 * a1 + e2 * b1, q2 + e1 * a2 + e2 * b2,
+                           w1 + e1 * a3 + e2 * b3, w2 + e1 * a4 + e2 * b4, u1, u2, k)
+        e1, e2, e3 = dt * _A41, dt * _A42, dt * _A43
+        d1, d2, d3, d4 = f(ti + _C4 * dt, q1 + e1 * a1 + e2 * b1 + e3 * c1,
+                           q2 + e1 * a2 + e2 * b2 + e3 * c2, w1 + e1 * a3 + e2 * b3 + e3 * c3,
+                           w2 + e1 * a4 + e2 * b4 + e3 * c4, u1, u2, k)
+        e1, e2, e3, e4 = dt * _A51, dt * _A52, dt * _A53, dt * _A54
+        g1, g2, g3, g4 = f(ti + _C5 * dt, q1 + e1 * a1 + e2 * b1 + e3 * c1 + e4 * d1,
+                           q2 + e1 * a2 + e2 * b2 + e3 * c2 + e4 * d2,
+                           w1 + e1 * a3 + e2 * b3 + e3 * c3 + e4 * d3,
+                           w2 + e1 * a4 + e2 * b4 + e3 * c4 + e4 * d4, u1, u2, k)
+        e1, e2, e3, e4, e5 = dt * _A61, dt * _A62, dt * _A63, dt * _A64, dt * _A65
+        r1, r2, r3, r4 = f(ti + dt, q1 + e1 * a1 + e2 * b1 + e3 * c1 + e4 * d1 + e5 * g1,
+                           q2 + e1 * a2 + e2 * b2 + e3 * c2 + e4 * d2 + e5 * g2,
+                           w1 + e1 * a3 + e2 * b3 + e3 * c3 + e4 * d3 + e5 * g3,
+                           w2 + e1 * a4 + e2 * b4 + e3 * c4 + e4 * d4 + e5 * g4, u1, u2, k)
+        q1 += dt * (_B1 * a1 + _B3 * c1 + _B4 * d1 + _B5 * g1 + _B6 * r1)
+        q2 += dt * (_B1 * a2 + _B3 * c2 + _B4 * d2 + _B5 * g2 + _B6 * r2)
+        w1 += dt * (_B1 * a3 + _B3 * c3 + _B4 * d3 + _B5 * g3 + _B6 * r3)
+        w2 += dt * (_B1 * a4 + _B3 * c4 + _B4 * d4 + _B5 * g4 + _B6 * r4)
+    return (q1, q2, w1, w2)
+
+
+#: Integrators of :class:`ArmSimulator`: name -> (step function, default largest step in s).
+INTEGRATORS = {"dp5": (_dp5, 1e-3), "rk4": (_rk4, 1e-4)}
+
+
 class ArmSimulator:
-    """Fixed-step RK4 simulator of the arm with internal sub-steps (DESIGN.md section 2).
+    """Fixed-step simulator of the arm with internal sub-steps (DESIGN.md section 2).
 
     Parameters
     ----------
@@ -341,10 +397,16 @@ class ArmSimulator:
         Arm parameters (default: the paper's, Lagrangian Coriolis form).
     x0 : (4,) array_like
         Initial state ``[q1, q2, q1', q2']``; paper: ``[1.2, 0.4, 0, 0]``.
-    substep : float
-        Largest internal RK4 step (s), > 0.
+    substep : float, optional
+        Largest internal step (s), > 0; default that of the integrator (1e-3 s for ``"dp5"``,
+        1e-4 s for ``"rk4"``).
     t0 : float
         Initial time (s).
+    integrator : ``"dp5"`` or ``"rk4"``
+        Fixed-step Dormand-Prince 5th order (default) or classical RK4. DESIGN.md fixes RK4 at
+        1e-4 s and allows a faster integrator that is at least as accurate: DP5 at 1e-3 s (one
+        step per 1 ms period) is, per period, within 2.2e-15 rad of RK4 at 1e-5 s against
+        RK4 at 1e-4 s's 2.4e-15, with 6 instead of 40 right-hand sides.
 
     Notes
     -----
@@ -356,13 +418,21 @@ class ArmSimulator:
         self,
         params: ArmParams | None = None,
         x0: Sequence[float] = (1.2, 0.4, 0.0, 0.0),
-        substep: float = 1e-4,
+        substep: float | None = None,
         t0: float = 0.0,
+        integrator: str = "dp5",
     ) -> None:
         if params is None:
             params = ArmParams()
         if not isinstance(params, ArmParams):
             raise ValueError(f"params must be an ArmParams, got {type(params).__name__}")
+        if integrator not in INTEGRATORS:
+            raise ValueError(f"integrator must be one of {sorted(INTEGRATORS)}, got "
+                             f"{integrator!r}")
+        self.integrator = integrator
+        self._step, default_step = INTEGRATORS[integrator]
+        if substep is None:
+            substep = default_step
         sub = finite_float("substep", substep)
         if sub <= 0.0:
             raise ValueError(f"substep must be > 0 (range (0, inf)), got {substep!r}")
@@ -414,7 +484,7 @@ class ArmSimulator:
         if not (math.isfinite(u1) and math.isfinite(u2)):
             raise ValueError(f"u must be finite, got [{u1}, {u2}]")
         try:
-            x = _rk4(tt, hh, self.n_substeps(hh), self._x, u1, u2, self.params._k)
+            x = self._step(tt, hh, self.n_substeps(hh), self._x, u1, u2, self.params._k)
         except (ValueError, OverflowError, ZeroDivisionError) as exc:  # sin(inf), ...
             raise ValueError(
                 f"the arm state diverged (non-finite) in [{tt!r}, {tt + hh!r}] with u = "

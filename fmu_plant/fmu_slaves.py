@@ -21,7 +21,7 @@ if __package__ and "." in __package__:  # bundled inside an FMU as <unique>.fmu_
 else:  # pragma: no cover - used when the project is installed
     from fmu_controller.fmi_adapter import FmiAdapter, FmuFailure, Var, check_finite
 
-from .arm import ArmParams, ArmSimulator
+from .arm import INTEGRATORS, ArmParams, ArmSimulator
 from .reference import SinusoidReference
 
 __all__ = ["Reference", "TwoLinkArm"]
@@ -90,8 +90,12 @@ class TwoLinkArm(FmiAdapter):
             Var("coriolis_paper", "Boolean", "parameter", p.coriolis == "paper",
                 description="true: Coriolis matrix as printed in the paper; "
                             "false: the Lagrangian (energy-conserving) one"),
-            Var("substep", "Real", "parameter", 1e-4, unit="s", min=0.0,
-                description="largest internal RK4 step (> 0)"),
+            Var("integrator", "String", "parameter", "dp5",
+                description="internal integrator: dp5 (Dormand-Prince 5th order, default) or "
+                            "rk4 (classical Runge-Kutta)"),
+            Var("substep", "Real", "parameter", 1e-3, unit="s", min=0.0,
+                description="largest internal step (> 0); 1e-3 suits dp5, DESIGN.md's RK4 "
+                            "setting is rk4 with 1e-4"),
         ]
         for name, value, unit in zip(_X0_NAMES, x0, ("rad", "rad", "rad/s", "rad/s")):
             out.append(Var(name, "Real", "parameter", value, unit=unit,
@@ -129,8 +133,12 @@ class TwoLinkArm(FmiAdapter):
         sub = v["substep"]
         if not (math.isfinite(sub) and sub > 0.0):
             raise FmuFailure(f"parameter substep = {sub!r} is out of range: must be finite and > 0")
+        integrator = v["integrator"]
+        if integrator not in INTEGRATORS:
+            raise FmuFailure(f"parameter integrator = {integrator!r} is out of range: must be "
+                             f"one of {sorted(INTEGRATORS)}")
         return ArmSimulator(self._params(), x0=[v[n] for n in _X0_NAMES], substep=sub,
-                            t0=self.start_time)
+                            t0=self.start_time, integrator=integrator)
 
     def _initialize(self) -> None:
         self.sim = self._make_sim()
@@ -144,7 +152,7 @@ class TwoLinkArm(FmiAdapter):
             raise FmuFailure(f"input u[1] = {u1!r} is not finite")
         if not math.isfinite(u2):
             raise FmuFailure(f"input u[2] = {u2!r} is not finite")
-        x = self.sim.advance(t, h, (u1, u2)).tolist()
+        x = self.sim.advance(*self.grid_interval(t, h), (u1, u2)).tolist()
         for i, n in enumerate(_X_NAMES):
             if not math.isfinite(x[i]):
                 raise FmuFailure(f"the arm state diverged: {n} = {x[i]!r} at t = {t + h!r}")
@@ -235,17 +243,12 @@ class Reference(FmiAdapter):
     def _end_time(self, t: float, h: float) -> float:
         """End of the step ``[t, t + h]`` as the master computes its next point.
 
-        DESIGN.md: ``t_k = t0 + k h`` is computed, never accumulated. When ``t`` lies on that
-        grid exactly, the end of the step is ``t0 + (k + 1) h``, which can differ from the
+        On the grid (:meth:`grid_time`) that is ``t0 + (k + 1) h``, which can differ from the
         floating-point ``t + h`` by one ulp; publishing x_d at the master's own ``t_(k+1)``
         keeps the FMU loop bit-identical to the in-process loop. Off the grid (variable steps):
         ``t + h``.
         """
-        t0 = self.start_time
-        k = round((t - t0) / h)
-        if k >= 0 and t0 + k * h == t:
-            return t0 + (k + 1) * h
-        return t + h
+        return self.grid_time(t + h, h)
 
     def _restore_model_state(self, state: Any) -> None:
         # The reference has no internal state: rebuild it from the restored parameters.

@@ -170,7 +170,7 @@ def direct_loop(ctrl_config: str, n_steps: int):
     from fmu_plant.reference import SinusoidReference
 
     ctrl = make_controller(paper_config(ctrl_config))
-    sim = ArmSimulator(ArmParams(coriolis="paper"), x0=(1.2, 0.4, 0.0, 0.0), substep=1e-4)
+    sim = ArmSimulator(ArmParams(coriolis="paper"), x0=(1.2, 0.4, 0.0, 0.0))
     ref = SinusoidReference()
     rows = []
     for k in range(n_steps):

@@ -100,9 +100,11 @@ def test_plant_and_reference_model_descriptions():
     v = _vars(arm)
     for name in ("m1", "m2", "l1", "l2", "g", "mass_variation", "dm1", "dm2", "disturbance",
                  "d_amp[1]", "d_amp[2]", "d_freq", "coriolis_paper", "substep",
-                 "q0[1]", "q0[2]", "dq0[1]", "dq0[2]"):
+                 "integrator", "q0[1]", "q0[2]", "dq0[1]", "dq0[2]"):
         assert v[name].get("causality") == "parameter", name
     assert v["coriolis_paper"].find("Boolean").get("start") == "false"
+    assert v["integrator"].find("String").get("start") == "dp5"
+    assert v["substep"].find("Real").get("start") == "0.001"
     assert v["u[1]"].find("Real").get("unit") == "N.m"
     assert v["q[1]"].get("initial") == "calculated"
     init = arm.find("ModelStructure").find("InitialUnknowns")

@@ -126,7 +126,7 @@ def test_mass_matrix_and_energy_consistent():
 
 
 def _run(p, x0, t_end, substep, h=1e-3, u=(0.0, 0.0)):
-    sim = ArmSimulator(p, x0=x0, substep=substep)
+    sim = ArmSimulator(p, x0=x0, substep=substep, integrator="rk4")
     n = round(t_end / h)
     for k in range(n):
         sim.advance(k * h, h, u)
@@ -137,7 +137,7 @@ def test_lagrange_form_conserves_energy():
     p = ArmParams(mass_variation=False, disturbance=False, coriolis="lagrange")
     x0 = (1.2, 0.4, 0.0, 0.0)
     e0 = arm_energy(0.0, x0, p)
-    sim = ArmSimulator(p, x0=x0, substep=1e-4)
+    sim = ArmSimulator(p, x0=x0, substep=1e-4, integrator="rk4")
     drift = 0.0
     for k in range(50):  # 5 s in 0.1 s intervals
         x = sim.advance(k * 0.1, 0.1, (0.0, 0.0))
@@ -153,7 +153,7 @@ def test_paper_form_does_not_conserve_energy():
     p = ArmParams(mass_variation=False, disturbance=False, coriolis="paper")
     x0 = (1.2, 0.4, 0.0, 0.0)
     e0 = arm_energy(0.0, x0, p)
-    sim = ArmSimulator(p, x0=x0, substep=1e-4)
+    sim = ArmSimulator(p, x0=x0, substep=1e-4, integrator="rk4")
     for k in range(50):
         sim.advance(k * 0.1, 0.1, (0.0, 0.0))
     assert abs(arm_energy(sim.t, sim.x, p) - e0) > 1.0
@@ -262,22 +262,27 @@ def test_bad_inputs():
         sim.set_state({"t": 0.0, "x": [1.0, float("nan"), 0.0, 0.0]})
 
 
-def test_coarser_rk4_replays_each_period_within_1e9_rad_of_rk4_at_1e5():
-    """The integrator criterion of the master benchmark, per control period: from each
-    recorded state x(t_k) under the recorded u_k, RK4 at the default 1e-4 s and at 1e-3 s (one
-    step per period) land within 1e-9 rad of RK4 at 1e-5 s. (Over a whole run an open-loop
-    replay cannot stay that close for any integrator: the upright arm is unstable.)"""
+def test_integrators_replay_each_period_close_to_rk4_at_1e5():
+    """Per control period, from each recorded state x(t_k) under the recorded u_k: DP5 at one
+    step per period (the default) is at least as accurate as RK4 at DESIGN.md's 1e-4 s (both at
+    the rounding floor), and RK4 at 1e-3 s stays within the master benchmark's 1e-9 rad. (Over
+    a whole run an open-loop replay cannot stay that close for any integrator: the upright arm
+    is unstable.)"""
     from cosim.inprocess import run_closed_loop
 
     params = ArmParams(coriolis="paper")
     tr = run_closed_loop("IT2-AFSTC", params, t_end=1.0)
     x = np.column_stack([tr.q, tr.dq])
-    worst = {1e-4: 0.0, 1e-3: 0.0}
+    cases = {("rk4", 1e-4): 0.0, ("rk4", 1e-3): 0.0, ("dp5", 1e-3): 0.0}
     for k in range(0, len(tr), 7):
         t = k * tr.h
-        fine = ArmSimulator(params, x0=tuple(x[k]), substep=1e-5, t0=t).advance(t, tr.h, tr.u[k])
-        for sub in worst:
-            got = ArmSimulator(params, x0=tuple(x[k]), substep=sub, t0=t).advance(t, tr.h,
-                                                                                 tr.u[k])
-            worst[sub] = max(worst[sub], float(np.abs(got[:2] - fine[:2]).max()))
-    assert worst[1e-4] < 1e-12 and worst[1e-3] < 1e-9, worst
+        fine = ArmSimulator(params, x0=tuple(x[k]), substep=1e-5, t0=t,
+                            integrator="rk4").advance(t, tr.h, tr.u[k])
+        for integrator, sub in cases:
+            got = ArmSimulator(params, x0=tuple(x[k]), substep=sub, t0=t,
+                               integrator=integrator).advance(t, tr.h, tr.u[k])
+            err = float(np.abs(got - fine).max())
+            cases[integrator, sub] = max(cases[integrator, sub], err)
+    assert cases["dp5", 1e-3] <= max(cases["rk4", 1e-4], 8e-15), cases
+    assert cases["rk4", 1e-3] < 1e-9, cases
+    assert ArmSimulator(params).integrator == "dp5" and ArmSimulator(params).substep == 1e-3

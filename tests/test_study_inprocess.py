@@ -48,7 +48,7 @@ def test_timing_and_rows_with_pd(tmp_path):
     assert ctrl.calls == [k * 1e-3 for k in range(500)]
     ref = SinusoidReference()
     # row k: x(t_k), x_d(t_k), u_k; the plant from x(t_k) under u_k reaches x(t_k+1)
-    sim = ArmSimulator(params, x0=(1.2, 0.4, 0.0, 0.0), substep=1e-4)
+    sim = ArmSimulator(params, x0=(1.2, 0.4, 0.0, 0.0))
     for k in range(500):
         assert np.array_equal(np.r_[tr.q[k], tr.dq[k]], sim.x)
         r = ref.evaluate(k * 1e-3)
@@ -72,7 +72,7 @@ def test_controller_run_matches_manual_loop(tmp_path):
     params = ArmParams(coriolis="paper")
     tr = run_closed_loop(cfg, params, h=1e-3, t_end=0.2)
     ctrl = make_controller(cfg)
-    sim = ArmSimulator(params, substep=1e-4)
+    sim = ArmSimulator(params)
     ref = SinusoidReference()
     for k in range(200):
         t = k * 1e-3
