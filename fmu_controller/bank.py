@@ -174,29 +174,28 @@ class FuzzyBank:
     def _km(self, w3: np.ndarray, theta: np.ndarray):
         """KM for both ends of every row at once, warm-started; ``(y, xi)`` or None.
 
-        Rows ``0..R-1`` of the stacked problem are left ends (upper firing where theta <= y),
-        rows ``R..2R-1`` right ends (lower firing where theta <= y). The switch test carries the
-        tie tolerance of :mod:`fmu_controller.type_reduction`, so the converged weights are the
-        final basis. Returns None when a zero denominator turns up (zero lower firings), for the
-        general path to handle.
+        The problem is ``(2, R, M)``: plane 0 holds the left ends (upper firing where
+        theta <= y), plane 1 the right ends (lower firing where theta <= y); theta broadcasts
+        over the planes. The switch test carries the tie tolerance of
+        :mod:`fmu_controller.type_reduction`, so the converged weights are the final basis.
+        Returns None when a zero denominator turns up (zero lower firings), for the general
+        path to handle.
         """
-        r = self.n_rows
-        th2 = np.concatenate([theta, theta])
-        below = w3[r:]  # [w_upper; w_lower]
-        above = w3[: 2 * r]  # [w_lower; w_upper]
+        r, m = self.n_rows, self.n_rules
+        below = w3[r:].reshape(2, r, m)  # [w_upper; w_lower]
+        above = w3[: 2 * r].reshape(2, r, m)  # [w_lower; w_upper]
         tol = (_TIE_ULPS * _EPS) * np.abs(theta).max(axis=-1)
-        tol = np.concatenate([tol, tol])
         mask = self._mask
         if mask is None:
             mid = w3[:r] + w3[r: 2 * r]
             y0 = (theta * mid).sum(axis=-1) / mid.sum(axis=-1)
-            mask = th2 <= (np.concatenate([y0, y0]) + tol)[:, None]
+            mask = np.broadcast_to(theta <= (y0 + tol)[:, None], (2, r, m))
         key = mask.tobytes()
-        for _ in range(self.n_rules + 1):
+        for _ in range(m + 1):
             ww = np.where(mask, below, above)
             den = ww.sum(axis=-1)
-            y = (th2 * ww).sum(axis=-1) / den
-            mask = th2 <= (y + tol)[:, None]
+            y = (theta * ww).sum(axis=-1) / den
+            mask = theta <= (y + tol)[..., None]
             new_key = mask.tobytes()  # comparing bytes is much cheaper than (a == b).all()
             if new_key == key:
                 break
@@ -205,5 +204,5 @@ class FuzzyBank:
             self._mask = None
             return None
         self._mask = mask
-        xi2 = ww / den[:, None]
-        return 0.5 * (y[:r] + y[r:]), 0.5 * (xi2[:r] + xi2[r:])
+        xi2 = ww / den[..., None]
+        return 0.5 * (y[0] + y[1]), 0.5 * (xi2[0] + xi2[1])
