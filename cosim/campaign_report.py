@@ -229,21 +229,19 @@ def write_report(out_dir: str | os.PathLike) -> Path:
         groups.setdefault(group_of(r), []).append(r)
     figs: list[tuple[str, str]] = []
 
-    fig, ax = plt.subplots(figsize=(1.8 + 1.6 * len(groups), 4))
-    _box(ax, groups, "rms_e_ss", "steady-state RMS error (rad)")
-    ax.set_title("Steady-state RMS error (finite runs)")
-    fig.tight_layout()
-    fig.savefig(out / "fig_rms_e_ss.png", dpi=110)
-    plt.close(fig)
-    figs.append(("fig_rms_e_ss.png", "Steady-state RMS error per controller"))
-
-    fig, ax = plt.subplots(figsize=(1.8 + 1.6 * len(groups), 4))
-    _box(ax, groups, "chattering_ss", "chattering index (N.m)")
-    ax.set_title("Chattering index (finite runs)")
-    fig.tight_layout()
-    fig.savefig(out / "fig_chattering.png", dpi=110)
-    plt.close(fig)
-    figs.append(("fig_chattering.png", "Chattering per controller"))
+    for key, ylabel, title, name, caption in (
+        ("rms_e_ss", "steady-state RMS error (rad)", "Steady-state RMS error (finite runs)",
+         "fig_rms_e_ss.png", "Steady-state RMS error per controller"),
+        ("chattering_ss", "chattering index (N.m)", "Chattering index (finite runs)",
+         "fig_chattering.png", "Chattering per controller"),
+    ):
+        fig, ax = plt.subplots(figsize=(1.8 + 1.6 * len(groups), 4))
+        _box(ax, groups, key, ylabel)
+        ax.set_title(title)
+        fig.tight_layout()
+        fig.savefig(out / name, dpi=110)
+        plt.close(fig)
+        figs.append((name, caption))
 
     fig, ax = plt.subplots(figsize=(1.8 + 1.6 * len(groups), 4))
     bottom = np.zeros(len(groups))
