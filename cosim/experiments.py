@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from fmu_plant.arm import ArmParams
+from fmu_plant.arm import INTEGRATORS, ArmParams
 
 from .inprocess import Trajectory, run_closed_loop
 
@@ -234,7 +234,8 @@ def write_paper_results(
         "plant": f"two-link arm, eqs 30-32, coriolis={r0.coriolis!r} (printed form), mass "
                  "variation and disturbance of section 5.2",
         "control period h (s)": r0.h,
-        "plant integrator": f"{r0.integrator}, largest step {r0.substep or 'default'} s",
+        "plant integrator": f"{r0.integrator}, largest step "
+                            f"{r0.substep or INTEGRATORS[r0.integrator][1]} s",
         "t_end (s)": t_end,
         "steady state from (s)": ss_start,
         "x0": list(r0.x0),

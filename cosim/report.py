@@ -67,7 +67,8 @@ def write_report(
     """
     path = Path(path)
     base = path.parent
-    out = ["# IT2-AFSTC paper experiment (in-process run)", ""]
+    mode = settings.get("co-simulation", "in-process (no FMI)")
+    out = [f"# IT2-AFSTC paper experiment ({mode})", ""]
     out.append("## Settings")
     out.append("")
     for k, v in settings.items():
