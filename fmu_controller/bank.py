@@ -3,10 +3,11 @@
 A controller owns several adaptive fuzzy systems (eq. 6: F-hat with ``p`` outputs over the state,
 G-hat with ``p k`` outputs over the positions; eq. 21: the ``2 p`` gain systems over ``s``). Each
 is small, so evaluating them one by one costs mostly numpy call overhead. The bank evaluates them
-together: one membership evaluation for every (system, input) pair, the grid firing of each
-system by outer products, one gather into a ``(R, M_max)`` firing array (rows of systems with
-fewer rules padded with zero firing, which changes neither ``y`` nor ``xi``), and one type
-reduction for all ``R`` rows.
+together: one membership evaluation for every (system, input) pair, the grid firing of every
+rule of every system at once, one gather into a flat firing vector with one entry per (row,
+rule) (``L`` entries: the rows of one system side by side, each with its system's rules), and
+one type reduction for all ``R`` rows, whose per-row sums are products with a ``(L, R)`` 0/1
+matrix.
 
 Its results equal those of evaluating each system with :class:`~fmu_controller.approximator.
 AdaptiveFuzzySystem` (tested). The Karnik-Mendel iteration here starts from the switch points of
@@ -58,7 +59,11 @@ class BankSystem:
 
 
 class FuzzyBank:
-    """Several adaptive fuzzy systems, one ``(R, M_max)`` parameter array.
+    """Several adaptive fuzzy systems, one flat parameter vector of ``L`` entries.
+
+    Entry ``i`` is rule ``rule_of[i]`` of bank row ``row_of[i]``; the rows of a system are
+    consecutive, so ``theta[system_slice(name)].reshape(n_rows, n_rules)`` is that system's
+    ``theta``.
 
     Parameters
     ----------
@@ -75,7 +80,7 @@ class FuzzyBank:
         self.type_reduction = type_reduction
         self.rows = {}  # name -> slice of bank rows
         entries: list[tuple[int, Partition]] = []
-        self._entries_of = []  # per system: entry indices
+        self._entries_of = []  # per system: its (system, input) entries
         r = 0
         for sys_ in self.systems:
             if len(sys_.slots) != len(sys_.partitions) or len(sys_.theta0) != sys_.n_rows:
@@ -97,42 +102,73 @@ class FuzzyBank:
             params = [p.gaussian_parameters() for p in self._partitions]
             self._centers = np.array([c for c, _ in params])  # (E, n)
             self._k = np.stack([k for _, k in params], axis=1)  # (2, E, n)
-        # Flat firing: the rules of every system side by side (L columns) and one zero column.
+
+        # The firing of every system's rules side by side: lower (n_fire values), then upper.
         offsets = np.cumsum([0] + [s.n_rules for s in self.systems])
-        n_flat = int(offsets[-1]) + 1
-        col = np.full((self.n_rows, self.n_rules), n_flat - 1)
+        n_fire = int(offsets[-1])
+        # Parameter entries: per system, its rows one after the other, each with all its rules.
+        row_of, rule_of, fire_of = [], [], []
+        self._slices = {}
         for i, sys_ in enumerate(self.systems):
-            col[self.rows[sys_.name], : sys_.n_rules] = offsets[i] + np.arange(sys_.n_rules)
-        # Rows of the firing array handed to type reduction: [lower; upper; lower] (3R, M_max),
-        # so that [lower; upper] and [upper; lower] are both views (see _basis_km).
-        self._gather = np.concatenate([col, col + n_flat, col])
+            start = len(row_of)
+            for row in range(self.rows[sys_.name].start, self.rows[sys_.name].stop):
+                row_of += [row] * sys_.n_rules
+                rule_of += list(range(sys_.n_rules))
+                fire_of += list(offsets[i] + np.arange(sys_.n_rules))
+            self._slices[sys_.name] = slice(start, len(row_of))
+        self.size = len(row_of)
+        self.row_of = np.array(row_of)
+        self.rule_of = np.array(rule_of)
+        fire_of = np.array(fire_of)
+        # Rows of the firing handed to type reduction: [lower; upper; lower] (3, L), so that
+        # [lower; upper] and [upper; lower] are both views (see _km).
+        self._gather = np.stack([fire_of, fire_of + n_fire, fire_of])
+        # first entry of every row: per-row sums are np.add.reduceat(a, row_starts)
+        self.row_starts = np.array([self._slices[s.name].start + k * s.n_rules
+                                    for s in self.systems for k in range(s.n_rows)])
         if self._fused:
             # For Gaussian sets the grid product is exp(sum of the inputs' exponents), and each
             # exponent k (x - c)^2 = k x^2 - 2 k c x + k c^2 is linear in (x^2, x, 1): one matrix
             # maps those features of every (system, input) to the exponents of every rule's
-            # lower and upper firing (columns: the flat firing layout, lower then upper).
+            # lower and upper firing.
             n_e = len(entries)
-            quad = np.zeros((2 * n_e + 1, 2 * n_flat))
+            quad = np.zeros((2 * n_e + 1, 2 * n_fire))
             for i, (sys_, ents) in enumerate(zip(self.systems, self._entries_of)):
                 for j, sets in enumerate(np.ndindex(*[p.n_sets for p in sys_.partitions])):
                     for e, set_ in zip(ents, sets):
                         c = self._centers[e, set_]
                         for half in (0, 1):  # 0: lower MF, 1: upper MF
                             k = self._k[half, e, set_]
-                            col = half * n_flat + offsets[i] + j
+                            col = half * n_fire + offsets[i] + j
                             quad[e, col] += k
                             quad[n_e + e, col] += -2.0 * k * c
                             quad[2 * n_e, col] += k * c * c
-            quad[2 * n_e, n_flat - 1] = quad[2 * n_e, 2 * n_flat - 1] = -1e300  # padding: 0
             self._quad = quad
             self._one = np.ones(1)
-        self.theta0 = np.zeros((self.n_rows, self.n_rules))
-        for sys_ in self.systems:
-            self.theta0[self.rows[sys_.name], : sys_.n_rules] = np.asarray(sys_.theta0)[:, None]
+        self.theta0 = np.concatenate([np.repeat(np.asarray(s.theta0, float), s.n_rules)
+                                      for s in self.systems])
         self._mask = None  # KM warm start (a cache: results do not depend on it)
 
+    def system_slice(self, name: str) -> slice:
+        """The parameter entries of system ``name`` (its rows, each with all its rules)."""
+        return self._slices[name]
+
+    def row_sums(self, a: np.ndarray) -> np.ndarray:
+        """Per-row sums of a ``(..., L)`` array: ``(..., R)``."""
+        return np.add.reduceat(a, self.row_starts, axis=-1)
+
+    def spread(self, per_row: np.ndarray) -> np.ndarray:
+        """Per-row values ``(..., R)`` repeated to every entry of the row: ``(..., L)``."""
+        return np.take(per_row, self.row_of, axis=-1)
+
+    def padded(self, flat: np.ndarray) -> np.ndarray:
+        """A flat ``(..., L)`` array as ``(..., R, M_max)`` (missing rules zero)."""
+        out = np.zeros(flat.shape[:-1] + (self.n_rows, self.n_rules))
+        out[..., self.row_of, self.rule_of] = flat
+        return out
+
     def firing(self, v: np.ndarray) -> tuple[np.ndarray, int]:
-        """Firing at the input vector ``v``: ``(3R, M_max)`` rows ``[lower; upper; lower]``.
+        """Firing at the input vector ``v``: ``(3, L)`` rows ``[lower; upper; lower]``.
 
         Also returns how many (system, input) values were clipped at their universe.
         """
@@ -149,53 +185,55 @@ class FuzzyBank:
                 for e in entries[1:]:
                     w = (w[:, :, None] * grades[e][:, None, :]).reshape(2, -1)
                 parts.append(w)
-            parts.append(np.zeros((2, 1)))
             flat = np.concatenate(parts, axis=1).ravel()
         return np.take(flat, self._gather), n_clipped
 
     def evaluate(self, v: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
-        """Outputs ``y = theta . xi`` (``(R,)``), bases ``xi`` (``(R, M_max)``), clip count."""
+        """Outputs ``y = theta . xi`` per row (``(R,)``), bases ``xi`` (``(L,)``), clip count."""
         w3, n_clipped = self.firing(v)
-        r = self.n_rows
         if not self.interval:
-            up = w3[r: 2 * r]
-            xi = up / up.sum(axis=-1, keepdims=True)
+            up = w3[1]
+            xi = up / self.spread(self.row_sums(up))
         elif self.type_reduction == "km":
             found = self._km(w3, theta)
             if found is not None:
                 return found[0], found[1], n_clipped
-            _, _, xi_l, xi_r, _ = _reduce(w3[:r], w3[r: 2 * r], theta, "km")
-            xi = 0.5 * (xi_l + xi_r)
+            xi = self._reduce_padded(w3, theta, "km")
         else:
-            _, _, xi_l, xi_r, _ = _reduce(w3[:r], w3[r: 2 * r], theta, self.type_reduction)
-            xi = 0.5 * (xi_l + xi_r)
-        return (theta * xi).sum(axis=-1), xi, n_clipped
+            xi = self._reduce_padded(w3, theta, self.type_reduction)
+        return self.row_sums(theta * xi), xi, n_clipped
+
+    def _reduce_padded(self, w3: np.ndarray, theta: np.ndarray, method: str) -> np.ndarray:
+        """Any method of :mod:`fmu_controller.type_reduction` on the padded ``(R, M)`` layout
+        (missing rules at zero firing change neither y nor xi)."""
+        lo, up, th = self.padded(w3[0]), self.padded(w3[1]), self.padded(theta)
+        _, _, xi_l, xi_r, _ = _reduce(lo, up, th, method)
+        return 0.5 * (xi_l + xi_r)[self.row_of, self.rule_of]
 
     def _km(self, w3: np.ndarray, theta: np.ndarray):
         """KM for both ends of every row at once, warm-started; ``(y, xi)`` or None.
 
-        The problem is ``(2, R, M)``: plane 0 holds the left ends (upper firing where
-        theta <= y), plane 1 the right ends (lower firing where theta <= y); theta broadcasts
-        over the planes. The switch test carries the tie tolerance of
+        Plane 0 holds the left ends (upper firing where theta <= y), plane 1 the right ends
+        (lower firing where theta <= y). The switch test carries the tie tolerance of
         :mod:`fmu_controller.type_reduction`, so the converged weights are the final basis.
         Returns None when a zero denominator turns up (zero lower firings), for the general
         path to handle.
         """
-        r, m = self.n_rows, self.n_rules
-        below = w3[r:].reshape(2, r, m)  # [w_upper; w_lower]
-        above = w3[: 2 * r].reshape(2, r, m)  # [w_lower; w_upper]
-        tol = (_TIE_ULPS * _EPS) * np.abs(theta).max(axis=-1)
+        below, above = w3[1:], w3[:2]  # [w_upper; w_lower], [w_lower; w_upper]
+        starts, row_of = self.row_starts, self.row_of
+        add_at, take = np.add.reduceat, np.take
+        tol = (_TIE_ULPS * _EPS) * np.maximum.reduceat(np.abs(theta), starts)
         mask = self._mask
         if mask is None:
-            mid = w3[:r] + w3[r: 2 * r]
-            y0 = (theta * mid).sum(axis=-1) / mid.sum(axis=-1)
-            mask = np.broadcast_to(theta <= (y0 + tol)[:, None], (2, r, m))
+            mid = w3[0] + w3[1]
+            y0 = add_at(theta * mid, starts) / add_at(mid, starts)
+            mask = np.broadcast_to(theta <= take(y0 + tol, row_of), (2, self.size))
         key = mask.tobytes()
-        for _ in range(m + 1):
+        for _ in range(self.n_rules + 1):
             ww = np.where(mask, below, above)
-            den = ww.sum(axis=-1)
-            y = (theta * ww).sum(axis=-1) / den
-            mask = theta <= (y + tol)[..., None]
+            den = add_at(ww, starts, axis=1)
+            y = add_at(theta * ww, starts, axis=1) / den
+            mask = theta <= take(y + tol, row_of, axis=1)
             new_key = mask.tobytes()  # comparing bytes is much cheaper than (a == b).all()
             if new_key == key:
                 break
@@ -204,5 +242,5 @@ class FuzzyBank:
             self._mask = None
             return None
         self._mask = mask
-        xi2 = ww / den[..., None]
+        xi2 = ww / take(den, row_of, axis=1)
         return 0.5 * (y[0] + y[1]), 0.5 * (xi2[0] + xi2[1])

@@ -128,26 +128,27 @@ class Controller:
 
     # --- inspection ----------------------------------------------------------------------------
 
-    def _rows(self, first: str, count: int) -> np.ndarray:
-        start = self.bank.rows[first].start
-        return self.theta[start: start + count]
+    def system_theta(self, name: str) -> np.ndarray:
+        """The parameters of one fuzzy system of the bank (``"F"``, ``"G"``, ``"a[1]"``, ...),
+        shape ``(rows, rules)`` (a copy)."""
+        sys_ = next(s for s in self.bank.systems if s.name == name)
+        return self.theta[self.bank.system_slice(name)].reshape(sys_.n_rows, sys_.n_rules)
 
     @property
     def theta_f(self) -> np.ndarray:
         """theta_f(i) of eq. 6, shape ``(p, M_F)``."""
-        return self._rows("F", self.p)[:, : self.bank.systems[0].n_rules]
+        return self.system_theta("F")
 
     @property
     def theta_g(self) -> np.ndarray:
         """theta_g(i, j) of eq. 6 (rows in ``i, j`` order), shape ``(p k, M_G)``."""
-        return self._rows("G", self.p * self.k)[:, : self.bank.systems[1].n_rules]
+        return self.system_theta("G")
 
     @property
     def theta_gains(self) -> np.ndarray:
         """theta_a(i), theta_b(i) of eq. 21 (rows ``a_1..a_p, b_1..b_p``; empty if fixed)."""
-        rows = [self.theta[self.bank.rows[s.name]][:, : s.n_rules] for s in self.bank.systems[2:]]
+        rows = [self.system_theta(s.name) for s in self.bank.systems[2:]]
         return np.concatenate(rows) if rows else np.zeros((0, 0))
-
 
     # --- state ---------------------------------------------------------------------------------
 
@@ -163,7 +164,8 @@ class Controller:
         self._u = [0.0] * k
         self._s = [0.0] * p
         self._e = [0.0] * p
-        self._y = self.bank.theta0[:, 0].tolist()  # bank outputs (F-hat, G-hat, gain systems)
+        # bank outputs (F-hat, G-hat, gain systems): each row's initial constant
+        self._y = self.bank.theta0[self.bank.row_starts].tolist()
         self.sigma_min = float(np.linalg.svd(np.asarray(self.config.g_hat0, float),
                                              compute_uv=False)[-1])
         self.clipped_count = 0
@@ -326,7 +328,7 @@ class Controller:
         # Rates of eq. 13 (f: -gamma_f s_i xi; g: -gamma_g s_i u_j xi) and of the reaching law
         # (eq. 24), applied over the next period.
         factor = s_adapt + [si * uj for si in s_adapt for uj in u] + factor_r
-        rate = (self._neg_gamma * np.array(factor))[:, None] * xi
+        rate = self.bank.spread(self._neg_gamma * np.array(factor)) * xi
         if cfg.leakage > 0:
             rate -= cfg.leakage * (theta - self.bank.theta0)
 

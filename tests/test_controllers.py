@@ -57,19 +57,17 @@ def test_bank_equals_separate_systems(interval, method):
     separate = [AdaptiveFuzzySystem(GridRuleBase(list(s.partitions)), s.n_rows, 0.0, interval,
                                     method) for s in systems]
     for _ in range(30):
-        theta = bank.theta0 + rng.normal(size=bank.theta0.shape) * (bank.theta0 != 0 + 1)
-        # padding stays zero, as adaptation keeps it
-        for s in systems:
-            theta[bank.rows[s.name], s.n_rules:] = 0.0
+        theta = bank.theta0 + rng.normal(size=bank.theta0.shape)
         v = rng.uniform(-2.5, 2.5, size=6)
         y, xi, _ = bank.evaluate(v, theta)
+        assert xi.shape == (bank.size,) == theta.shape
         for s, afs in zip(systems, separate):
-            rows = bank.rows[s.name]
-            th = theta[rows, : s.n_rules]
+            entries = bank.system_slice(s.name)
+            th = theta[entries].reshape(s.n_rows, s.n_rules)
             y_ref, xi_ref, _ = afs.evaluate(v[list(s.slots)], th)
-            np.testing.assert_allclose(y[rows], y_ref, rtol=1e-12, atol=1e-12)
-            np.testing.assert_allclose(xi[rows, : s.n_rules], xi_ref, rtol=1e-12, atol=1e-14)
-            assert np.all(xi[rows, s.n_rules:] == 0)
+            np.testing.assert_allclose(y[bank.rows[s.name]], y_ref, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(xi[entries].reshape(s.n_rows, s.n_rules), xi_ref,
+                                       rtol=1e-12, atol=1e-14)
 
 
 def test_bank_warm_start_changes_no_bit():
@@ -186,18 +184,21 @@ def test_adaptation_laws_follow_eq_13_and_24():
     _, xi, _ = bank.evaluate(np.concatenate([X0, s0]), th0)
     ctrl.step(h, X0, ref_at(h))
     d = (ctrl.theta - th0) / h
-    f, g = bank.rows["F"], bank.rows["G"]
-    np.testing.assert_allclose(d[f], -np.array([[130.0], [140.0]]) * s0[:, None] * xi[f],
-                               rtol=1e-6, atol=1e-9)
+
+    def rows(name, values):  # (rows, rules) view of a system's entries
+        sys_ = next(s for s in bank.systems if s.name == name)
+        return values[bank.system_slice(name)].reshape(sys_.n_rows, sys_.n_rules)
+
+    np.testing.assert_allclose(rows("F", d), -np.array([[130.0], [140.0]]) * s0[:, None]
+                               * rows("F", xi), rtol=1e-6, atol=1e-9)
     gam_g = np.array([0.005, 0.003, 0.002, 0.004])
     su = np.outer(s0, u0).ravel()
-    np.testing.assert_allclose(d[g], -(gam_g * su)[:, None] * xi[g], rtol=1e-6, atol=1e-12)
+    np.testing.assert_allclose(rows("G", d), -(gam_g * su)[:, None] * rows("G", xi),
+                               rtol=1e-6, atol=1e-12)
     # z started at 0, so theta_a does not move in the first period; theta_b' = -g_b s |s|^.5 xi
-    a1 = bank.rows["a[1]"]
-    b1 = bank.rows["b[1]"]
-    np.testing.assert_allclose(d[a1], 0.0, atol=1e-12)
-    np.testing.assert_allclose(d[b1], -200.0 * s0[0] * abs(s0[0]) ** 0.5 * xi[b1],
-                               rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(rows("a[1]", d), 0.0, atol=1e-12)
+    np.testing.assert_allclose(rows("b[1]", d), -200.0 * s0[0] * abs(s0[0]) ** 0.5
+                               * rows("b[1]", xi), rtol=1e-6, atol=1e-9)
     np.testing.assert_allclose(ctrl.z, np.sign(s0) * h)
 
 
