@@ -218,74 +218,66 @@ def run_closed_loop(
     name = str(getattr(getattr(ctrl, "config", None), "name", type(ctrl).__name__))
 
     n_rows = n_steps
-    X = np.full((n_rows, 4), np.nan)
-    R = np.full((n_rows, 6), np.nan)
-    E = np.full((n_rows, 2), np.nan)
-    S = np.full((n_rows, 2), np.nan)
-    U = np.full((n_rows, 2), np.nan)
-    GA = np.full((n_rows, 2), np.nan)
-    GB = np.full((n_rows, 2), np.nan)
-    SIG = np.full(n_rows, np.nan)
+    fast = hasattr(ctrl, "step_values") and hasattr(ctrl, "output_values")
     has_s = hasattr(ctrl, "s") and hasattr(ctrl, "e")
     has_gains = hasattr(ctrl, "gains")
     has_sigma = hasattr(ctrl, "sigma_min")
+    nan2 = [math.nan, math.nan]
+    rows: list[list[float]] = []  # per period: x, ref, u, e, s, gain_a, gain_b, sigma_min
 
     status, error = "ok", None
-    done = 0
-    x = sim.x
+    x = sim.x.tolist()
     wall0 = _time.perf_counter()
     for k in range(n_rows):
         t = k * hh
         try:
-            r = ref.evaluate(t)
-            u = np.asarray(ctrl.step(t, x, r), dtype=float)
-            if u.shape != (2,) or not (math.isfinite(u[0]) and math.isfinite(u[1])):
-                raise ValueError(f"u: the control is not a finite (2,) vector: {u.tolist()}")
+            r = ref.values(t)
+            if fast:  # this project's controllers: plain lists, no array round trips
+                u = ctrl.step_values(t, x, r)
+                s, e, gains, sigma = ctrl.output_values()
+            else:
+                u = np.asarray(ctrl.step(t, np.array(x), np.array(r)), dtype=float).tolist()
+                s = np.asarray(ctrl.s, float).tolist() if has_s else nan2
+                e = (np.asarray(ctrl.e, float).tolist() if has_s
+                     else [r[0] - x[0], r[1] - x[1]])
+                gains = np.asarray(ctrl.gains, float).tolist() if has_gains else [nan2, nan2]
+                sigma = float(ctrl.sigma_min) if has_sigma else math.nan
+            if len(u) != 2 or not (math.isfinite(u[0]) and math.isfinite(u[1])):
+                raise ValueError(f"u: the control is not a finite (2,) vector: {u}")
         except Exception as exc:  # noqa: BLE001 - a failed run is recorded, not raised
             status, error = "failed", f"t={t:.6g}: controller step: {type(exc).__name__}: {exc}"
             break
-        X[k] = x
-        R[k] = r
-        U[k] = u
-        if has_s:
-            S[k] = ctrl.s
-            E[k] = ctrl.e
-        else:
-            E[k] = r[:2] - x[:2]
-        if has_gains:
-            g = np.asarray(ctrl.gains, dtype=float)
-            GA[k] = g[:, 0]
-            GB[k] = g[:, 1]
-        if has_sigma:
-            SIG[k] = ctrl.sigma_min
-        done = k + 1
+        rows.append([*x, *r, *u, *e, *s, gains[0][0], gains[1][0], gains[0][1], gains[1][1],
+                     sigma])
         try:
-            x = sim.advance(t, hh, u)
+            x = list(sim.advance_values(t, hh, u))
         except Exception as exc:  # noqa: BLE001
             status, error = "failed", f"t={t:.6g}: plant advance: {type(exc).__name__}: {exc}"
             break
-        if not np.all(np.isfinite(x)):
-            status = "failed"
-            error = f"t={(k + 1) * hh:.6g}: plant state not finite: {x.tolist()}"
-            break
     wall = _time.perf_counter() - wall0
 
-    sl = slice(0, done)
+    done = len(rows)
+    # columns: x (4), x_d and derivatives (6), u (2), e (2), s (2), gain_a (2), gain_b (2),
+    # sigma_min (1)
+    table = np.array(rows, dtype=float).reshape(done, 21)
+    X, R, U, E, S = (table[:, 0:4], table[:, 4:10], table[:, 10:12], table[:, 12:14],
+                     table[:, 14:16])
+    GA, GB, SIG = table[:, 16:18], table[:, 18:20], table[:, 20]
     return Trajectory(
         name=name,
         h=hh,
         time=np.arange(done) * hh,
-        q=X[sl, :2].copy(),
-        dq=X[sl, 2:].copy(),
-        q_ref=R[sl, :2].copy(),
-        dq_ref=R[sl, 2:4].copy(),
-        ddq_ref=R[sl, 4:].copy(),
-        e=E[sl].copy(),
-        s=S[sl].copy(),
-        u=U[sl].copy(),
-        gain_a=GA[sl].copy(),
-        gain_b=GB[sl].copy(),
-        sigma_min_G=SIG[sl].copy(),
+        q=X[:, :2].copy(),
+        dq=X[:, 2:].copy(),
+        q_ref=R[:, :2].copy(),
+        dq_ref=R[:, 2:4].copy(),
+        ddq_ref=R[:, 4:].copy(),
+        e=E.copy(),
+        s=S.copy(),
+        u=U.copy(),
+        gain_a=GA.copy(),
+        gain_b=GB.copy(),
+        sigma_min_G=SIG.copy(),
         status=status,
         error=error,
         wall_s=wall,

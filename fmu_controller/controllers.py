@@ -241,6 +241,11 @@ class Controller:
         """Super-twisting gains ``[a_i, b_i]`` at the last step (FSMC: ``[mu_i, 0]``)."""
         return np.array(self.gain_values())
 
+    def output_values(self) -> tuple[list, list, list, float]:
+        """``(s, e, gains, sigma_min)`` of the last step as plain lists and a float (no numpy;
+        for loops and FMU adapters)."""
+        return self._s, self._e, self.gain_values(), self.sigma_min
+
     def gain_values(self) -> list:
         """:attr:`gains` as a list of ``[a_i, b_i]`` pairs (no numpy; for FMU adapters)."""
         return self.reaching.gains(self._s, self._y[self.p + self.p * self.k:])
@@ -333,7 +338,7 @@ class Controller:
             rate -= cfg.leakage * (theta - self.bank.theta0)
 
         self.theta, self._rate, self._z = theta, rate, z
-        self._sign_s = [(si > 0) - (si < 0) for si in s]
+        self._sign_s = [1.0 if si > 0 else (-1.0 if si < 0 else 0.0) for si in s]
         self.t = float(t)
         self.steps += 1
         self._u, self._s, self._e, self._y = u, s, err[:p], y

@@ -363,15 +363,13 @@ class ControllerSlave(FmiAdapter):
             if not math.isfinite(x):
                 raise FmuFailure(f"the controller produced a non-finite output {name} = {x!r}")
             v[name] = x
-        s = ctrl.s.tolist()
-        e = ctrl.e.tolist()
-        gains = ctrl.gain_values()
+        s, e, gains, sigma_min = ctrl.output_values()
         for i in range(len(self._s_names)):
             v[self._s_names[i]] = s[i]
             v[self._e_names[i]] = e[i]
             v[self._a_names[i]] = float(gains[i][0])
             v[self._b_names[i]] = float(gains[i][1])
-        v["sigma_min_G"] = float(ctrl.sigma_min)
+        v["sigma_min_G"] = float(sigma_min)
         v["clipped_count"] = int(ctrl.clipped_count)
 
     def _model_state(self) -> Any:

@@ -62,7 +62,7 @@ _NO_FACTOR: list = []
 
 
 def _sign(v: float) -> float:
-    return (v > 0) - (v < 0)
+    return 1.0 if v > 0 else (-1.0 if v < 0 else 0.0)
 
 
 class SuperTwisting(ReachingLaw):

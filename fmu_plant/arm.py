@@ -455,6 +455,13 @@ class ArmSimulator:
     def advance(self, t: float, h: float, u: Sequence[float]) -> np.ndarray:
         """Integrate from ``t`` to ``t + h`` with ``u`` held; return the new state (a copy).
 
+        See :meth:`advance_values`, which this wraps into an array.
+        """
+        return np.array(self.advance_values(t, h, u))
+
+    def advance_values(self, t: float, h: float, u: Sequence[float]) -> tuple:
+        """Integrate from ``t`` to ``t + h`` with ``u`` held; return the new state as a tuple.
+
         Parameters
         ----------
         t : float
@@ -497,7 +504,7 @@ class ArmSimulator:
             )
         self._x = x
         self.t = tt + hh
-        return np.array(self._x)
+        return x
 
     def get_state(self) -> dict[str, Any]:
         """JSON-safe snapshot: ``{"t": float, "x": [4 floats]}``."""

@@ -152,7 +152,7 @@ class TwoLinkArm(FmiAdapter):
             raise FmuFailure(f"input u[1] = {u1!r} is not finite")
         if not math.isfinite(u2):
             raise FmuFailure(f"input u[2] = {u2!r} is not finite")
-        x = self.sim.advance(*self.grid_interval(t, h), (u1, u2)).tolist()
+        x = self.sim.advance_values(*self.grid_interval(t, h), (u1, u2))
         for i, n in enumerate(_X_NAMES):
             if not math.isfinite(x[i]):
                 raise FmuFailure(f"the arm state diverged: {n} = {x[i]!r} at t = {t + h!r}")

@@ -64,9 +64,13 @@ class SinusoidReference:
         ValueError
             ``t`` not a finite real.
         """
+        return np.array(self.values(t))
+
+    def values(self, t: float) -> list[float]:
+        """:meth:`evaluate` as a list of floats (no numpy; for loops and FMU adapters)."""
         tt = finite_float("t", t)
         p = self.p
-        out = np.empty(3 * p)
+        out = [0.0] * (3 * p)
         for i in range(p):
             a = self.amplitude[i]
             w = self.omega[i]
