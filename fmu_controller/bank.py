@@ -159,7 +159,7 @@ class FuzzyBank:
 
     def spread(self, per_row: np.ndarray) -> np.ndarray:
         """Per-row values ``(..., R)`` repeated to every entry of the row: ``(..., L)``."""
-        return np.take(per_row, self.row_of, axis=-1)
+        return per_row.take(self.row_of, axis=-1)
 
     def padded(self, flat: np.ndarray) -> np.ndarray:
         """A flat ``(..., L)`` array as ``(..., R, M_max)`` (missing rules zero)."""
@@ -186,7 +186,7 @@ class FuzzyBank:
                     w = (w[:, :, None] * grades[e][:, None, :]).reshape(2, -1)
                 parts.append(w)
             flat = np.concatenate(parts, axis=1).ravel()
-        return np.take(flat, self._gather), n_clipped
+        return flat.take(self._gather), n_clipped
 
     def evaluate(self, v: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
         """Outputs ``y = theta . xi`` per row (``(R,)``), bases ``xi`` (``(L,)``), clip count."""
@@ -221,19 +221,19 @@ class FuzzyBank:
         """
         below, above = w3[1:], w3[:2]  # [w_upper; w_lower], [w_lower; w_upper]
         starts, row_of = self.row_starts, self.row_of
-        add_at, take = np.add.reduceat, np.take
+        add_at = np.add.reduceat
         tol = (_TIE_ULPS * _EPS) * np.maximum.reduceat(np.abs(theta), starts)
         mask = self._mask
         if mask is None:
             mid = w3[0] + w3[1]
             y0 = add_at(theta * mid, starts) / add_at(mid, starts)
-            mask = np.broadcast_to(theta <= take(y0 + tol, row_of), (2, self.size))
+            mask = np.broadcast_to(theta <= (y0 + tol).take(row_of), (2, self.size))
         key = mask.tobytes()
         for _ in range(self.n_rules + 1):
             ww = np.where(mask, below, above)
             den = add_at(ww, starts, axis=1)
             y = add_at(theta * ww, starts, axis=1) / den
-            mask = theta <= take(y + tol, row_of, axis=1)
+            mask = theta <= (y + tol).take(row_of, axis=1)
             new_key = mask.tobytes()  # comparing bytes is much cheaper than (a == b).all()
             if new_key == key:
                 break
@@ -242,5 +242,5 @@ class FuzzyBank:
             self._mask = None
             return None
         self._mask = mask
-        xi2 = ww / take(den, row_of, axis=1)
+        xi2 = ww / den.take(row_of, axis=1)
         return 0.5 * (y[0] + y[1]), 0.5 * (xi2[0] + xi2[1])

@@ -290,7 +290,7 @@ class Controller:
             raise ValueError(f"x, ref: expected {n * p} and {(n + 1) * p} values, got "
                              f"{len(x)} and {len(ref)}")
         # one sum tells finite inputs apart (an overflow to inf is sorted out below)
-        if not math.isfinite(t + math.fsum(x) + math.fsum(ref)):
+        if not math.isfinite(t + sum(x) + sum(ref)):
             bad = self._first_non_finite(t, x, ref)
             if bad is not None:
                 if self.config.on_invalid == "hold":
@@ -326,7 +326,7 @@ class Controller:
             u, sigma_min = pinv_apply(y_arr[p: p + pk].reshape(p, k), rhs)
         if cfg.u_max is not None:
             u = [min(max(uj, -cfg.u_max), cfg.u_max) for uj in u]
-        if not math.isfinite(math.fsum(u)):
+        if not all(map(math.isfinite, u)):
             raise ValueError(f"u: the control is not finite ({u}); G-hat sigma_min = "
                              f"{sigma_min}")
 

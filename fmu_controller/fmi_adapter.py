@@ -238,6 +238,7 @@ class FmiAdapter(Fmi2Slave):
         self.failed: str | None = None
         self.start_time = 0.0
         self._grid_step: float | None = None  # the host's nominal step (its first one)
+        self._grid_last: tuple = (None, None)  # (t, k) of the last grid lookup
         self.specs: list[Var] = list(self._variables())
         self.spec_by_name: dict[str, Var] = {}
         for spec in self.specs:
@@ -248,6 +249,13 @@ class FmiAdapter(Fmi2Slave):
                 0.0 if spec.type == "Real" else 0 if spec.type == "Integer" else False
             )
             self.register_variable(self._make_pyfmu_var(spec), nested=False)
+        # Per type: value reference -> name (None for other types), and the set of the value
+        # references of inputs, for the get/set fast paths.
+        self._names = {t: [sp.name if sp.type == t else None for sp in self.specs]
+                       for t in _TYPES}
+        self._inputs = {t: frozenset(i for i, sp in enumerate(self.specs)
+                                     if sp.type == t and sp.causality == "input")
+                        for t in _TYPES}
 
     # ------------------------------------------------------------------ to be overridden
     def _variables(self) -> Sequence[Var]:
@@ -261,11 +269,15 @@ class FmiAdapter(Fmi2Slave):
     def _grid_index(self, t: float, h: float) -> int | None:
         """``k`` when ``t`` is within ``1e-9 h0`` of the grid point ``t0 + k h0``, else None;
         ``h0`` is the host's first step size."""
+        if t == self._grid_last[0]:  # the end of the last step asked for
+            return self._grid_last[1]
         if self._grid_step is None:
             self._grid_step = h
         g = self._grid_step
         k = round((t - self.start_time) / g)
-        return k if k >= 0 and abs(t - (self.start_time + k * g)) <= 1e-9 * g else None
+        k = k if k >= 0 and abs(t - (self.start_time + k * g)) <= 1e-9 * g else None
+        self._grid_last = (t, k)
+        return k
 
     def grid_time(self, t: float, h: float) -> float:
         """The host's time ``t`` as the grid point ``t0 + k h0`` it stands for.
@@ -372,6 +384,13 @@ class FmiAdapter(Fmi2Slave):
         return self.specs[vr]
 
     def _get(self, vrs: list[int], type_name: str, default: Any) -> list[Any]:
+        names, v = self._names[type_name], self.v
+        try:
+            return [v[names[vr]] for vr in vrs]
+        except (IndexError, KeyError, TypeError):  # an unknown reference: the checked path
+            return self._get_checked(vrs, type_name, default)
+
+    def _get_checked(self, vrs: list[int], type_name: str, default: Any) -> list[Any]:
         out = []
         v = self.v
         specs = self.specs
@@ -397,6 +416,17 @@ class FmiAdapter(Fmi2Slave):
         return self._get(vrs, "String", "")
 
     def _set(self, vrs: list[int], values: list[Any], type_name: str) -> None:
+        if type_name == "Real" and self._inputs["Real"].issuperset(vrs):
+            names, v = self._names["Real"], self.v
+            try:  # the common case: the host sets inputs
+                for vr, value in zip(vrs, values):
+                    v[names[vr]] = float(value)
+                return
+            except (TypeError, ValueError):
+                pass  # a value float() refuses: the checked path stores NaN, never raises
+        self._set_checked(vrs, values, type_name)
+
+    def _set_checked(self, vrs: list[int], values: list[Any], type_name: str) -> None:
         specs = self.specs
         nspecs = len(specs)
         for vr, value in zip(vrs, values):
@@ -447,6 +477,7 @@ class FmiAdapter(Fmi2Slave):
                          tolerance: float | None = None) -> None:  # noqa: D102
         try:
             self.start_time = float(start_time)
+            self._grid_last = (None, None)
         except Exception as exc:  # noqa: BLE001
             self._note_failure(f"setup_experiment failed: {exc}")
 
@@ -513,6 +544,7 @@ class FmiAdapter(Fmi2Slave):
             self.phase = st["phase"]
             self.failed = st["failed"]
             self.start_time = st["start_time"]
+            self._grid_last = (None, None)
             self._restore_model_state(st["model"])
         except Exception as exc:  # noqa: BLE001
             self._note_failure(f"setting the FMU state failed: {exc}")

@@ -342,18 +342,12 @@ class ControllerSlave(FmiAdapter):
 
     def _step(self, t: float, h: float) -> None:
         v = self.v
-        xs = []
-        for name in self._x_names:
-            x = v[name]
-            if not math.isfinite(x):
-                raise FmuFailure(f"input {name} = {x!r} is not finite")
-            xs.append(x)
-        rs = []
-        for name in self._r_names:
-            x = v[name]
-            if not math.isfinite(x):
-                raise FmuFailure(f"input {name} = {x!r} is not finite")
-            rs.append(x)
+        xs = [v[name] for name in self._x_names]
+        rs = [v[name] for name in self._r_names]
+        if not math.isfinite(sum(xs) + sum(rs)):  # one check (an overflow rechecks each)
+            for name in (*self._x_names, *self._r_names):
+                if not math.isfinite(v[name]):
+                    raise FmuFailure(f"input {name} = {v[name]!r} is not finite")
         ctrl = self.ctrl
         try:
             u = ctrl.step_values(self.grid_time(t, h), xs, rs)
