@@ -61,7 +61,7 @@ def _fmus(workdir: Path) -> Path:
     return out
 
 
-def measure(workdir: str | Path, runs: int = 12, stop_time: float = 3.0,
+def measure(workdir: str | Path, runs: int = 16, stop_time: float = 10.0,
             worker_counts: tuple[int, ...] = (1, 2)) -> list[dict[str, Any]]:
     """Run the benchmark campaign once per worker count; one dict of figures each."""
     from cosim.campaign import _make_client, load_spec, read_table, run_campaign

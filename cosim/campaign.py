@@ -1465,7 +1465,11 @@ def _make_client(workers: int | None, scheduler: str | None):
         raise CampaignError("--workers must be >= 1")
     for k, v in _THREAD_ENV.items():
         os.environ.setdefault(k, v)
-    with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
+    # The co-simulations run in the workers' child processes: the workers' own statistical
+    # profiler and frequent system monitoring would only take CPU from them.
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1,
+                          "distributed.worker.profile.enabled": False,
+                          "distributed.admin.system-monitor.interval": "1s"}):
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                dashboard_address=":0", env=dict(_THREAD_ENV),
                                silence_logs=40)
