@@ -1,4 +1,4 @@
-"""A bank of adaptive fuzzy systems evaluated and type-reduced as one padded problem.
+"""A bank of adaptive fuzzy systems evaluated and type-reduced as one problem.
 
 A controller owns several adaptive fuzzy systems (eq. 6: F-hat with ``p`` outputs over the state,
 G-hat with ``p k`` outputs over the positions; eq. 21: the ``2 p`` gain systems over ``s``). Each
