@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 __all__ = [
     "ControllerConfig",
@@ -87,7 +87,6 @@ class ControllerConfig:
     u_max: float | None = None
     dead_zone: float = 0.0
     on_invalid: str = "raise"
-    extra: dict = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -104,8 +103,6 @@ class ControllerConfig:
         """A plain dict (lists for tuples, no ``None``) that :func:`config_from_dict` reads."""
         out = {}
         for f in dataclasses.fields(self):
-            if f.name == "extra":
-                continue
             v = getattr(self, f.name)
             if v is None:
                 continue
@@ -131,7 +128,7 @@ def _to_tuples(v):
 
 def config_from_dict(d: dict) -> ControllerConfig:
     """Build a config from a plain dict (e.g. a TOML table); unknown keys raise ValueError."""
-    names = {f.name for f in dataclasses.fields(ControllerConfig)} - {"extra"}
+    names = {f.name for f in dataclasses.fields(ControllerConfig)}
     unknown = sorted(set(d) - names)
     if unknown:
         raise ValueError(f"controller config: unknown field(s) {unknown}; allowed: {sorted(names)}")
