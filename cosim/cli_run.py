@@ -180,17 +180,3 @@ def cmd_plot(args: argparse.Namespace) -> int:
         return _fail(args, e, 2)
     print(out)
     return 0
-
-
-def _main(argv: list[str] | None = None) -> int:  # pragma: no cover - the lead wires cli.py
-    parser = argparse.ArgumentParser(prog="cosim")
-    sub = parser.add_subparsers(dest="command", required=True)
-    add_run_parser(sub)
-    add_validate_parser(sub)
-    add_plot_parser(sub)
-    args = parser.parse_args(argv)
-    return args.func(args)
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(_main())

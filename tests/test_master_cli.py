@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 
 import numpy as np
 import pytest
 from fmus.build_test_fmus import build_all
 
-from cosim.cli_run import add_plot_parser, add_run_parser, add_validate_parser
+from cosim.cli import main
 from cosim.results import read_result
 from cosim.ssp import Connection, System, write_ssp
 
@@ -20,13 +19,8 @@ def fmus(tmp_path_factory):
 
 
 def cli(argv):
-    parser = argparse.ArgumentParser(prog="cosim")
-    sub = parser.add_subparsers(dest="command", required=True)
-    add_run_parser(sub)
-    add_validate_parser(sub)
-    add_plot_parser(sub)
-    args = parser.parse_args(argv)
-    return args.func(args)
+    """The ``cosim`` entry point itself (run, validate and plot are wired there)."""
+    return main(argv)
 
 
 @pytest.fixture()
