@@ -162,56 +162,46 @@ def fmpy_loop(fmu_dir: str, ctrl_name: str, n_steps: int, jacobi: bool, params=N
     return rows
 
 
-def direct_loop(ctrl_config: str, n_steps: int):
-    """The same loop over the project's objects in this process (no FMI)."""
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from fmu_controller.controllers import make_controller, paper_config
-    from fmu_plant.arm import ArmParams, ArmSimulator
-    from fmu_plant.reference import SinusoidReference
-
-    ctrl = make_controller(paper_config(ctrl_config))
-    sim = ArmSimulator(ArmParams(coriolis="paper"), x0=(1.2, 0.4, 0.0, 0.0))
-    ref = SinusoidReference()
-    rows = []
-    for k in range(n_steps):
-        t = k * H
-        x = sim.x
-        xd = ref.evaluate(t)
-        u = ctrl.step(t, x, xd)
-        rows.append([*x.tolist(), *xd[:2].tolist(), *u.tolist(), *ctrl.s.tolist()])
-        sim.advance(t, H, u)
-    return rows, "direct loop over Controller/ArmSimulator"
-
-
 def inprocess_rows(ctrl_config: str, n_steps: int):
-    """cosim.inprocess.run_closed_loop if available, else :func:`direct_loop`."""
+    """The same loop in this process by ``cosim.inprocess.run_closed_loop`` (no FMI).
+
+    No fallback: if the in-process runner fails or returns another length, the scenario fails
+    (a comparison against a silently substituted reference would prove nothing about it).
+    """
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    try:
-        import numpy as np
+    import numpy as np
 
-        from cosim.inprocess import run_closed_loop
-        from fmu_controller.controllers import paper_config
-        from fmu_plant.arm import ArmParams
+    from cosim.inprocess import run_closed_loop
+    from fmu_controller.controllers import paper_config
+    from fmu_plant.arm import ArmParams
 
-        traj = run_closed_loop(paper_config(ctrl_config), arm_params=ArmParams(coriolis="paper"),
-                               h=H, t_end=n_steps * H)
-        cols = []
-        for names in (("q", 2), ("dq", 2), ("q_ref", 2), ("u", 2), ("s", 2)):
-            arr = np.asarray(getattr(traj, names[0]))
-            cols.append(arr[:n_steps].reshape(n_steps, -1))
-        rows = np.hstack(cols).tolist()
-        if len(rows) != n_steps:
-            raise ValueError("trajectory length")
-        return rows, "cosim.inprocess.run_closed_loop"
-    except Exception as exc:  # noqa: BLE001 - fall back on the direct loop
-        rows, label = direct_loop(ctrl_config, n_steps)
-        return rows, f"{label} (run_closed_loop unavailable: {type(exc).__name__}: {exc})"
+    traj = run_closed_loop(paper_config(ctrl_config), arm_params=ArmParams(coriolis="paper"),
+                           h=H, t_end=n_steps * H)
+    cols = []
+    for name in ("q", "dq", "q_ref", "u", "s"):
+        arr = np.asarray(getattr(traj, name))
+        if arr.shape[0] != n_steps:
+            raise ValueError(f"run_closed_loop: {name} has {arr.shape[0]} rows, expected "
+                             f"{n_steps}")
+        cols.append(arr.reshape(n_steps, -1))
+    return np.hstack(cols).tolist(), "cosim.inprocess.run_closed_loop"
 
 
 def max_diff(a, b) -> float:
+    """Largest |a - b| over two records of equal shape; fails on NaN/inf or a length mismatch.
+
+    Raises ``ValueError`` naming the row (and column) where the records cannot be compared, so
+    a scenario never reports a small difference over a truncated or non-finite record.
+    """
+    if len(a) != len(b):
+        raise ValueError(f"max_diff: records have {len(a)} and {len(b)} rows")
     m = 0.0
-    for ra, rb in zip(a, b):
-        for x, y in zip(ra, rb):
+    for k, (ra, rb) in enumerate(zip(a, b)):
+        if len(ra) != len(rb):
+            raise ValueError(f"max_diff: row {k} has {len(ra)} and {len(rb)} columns")
+        for j, (x, y) in enumerate(zip(ra, rb)):
+            if not (math.isfinite(x) and math.isfinite(y)):
+                raise ValueError(f"max_diff: row {k}, column {j} is not finite ({x}, {y})")
             m = max(m, abs(x - y))
     return m
 
@@ -547,6 +537,8 @@ def sc_generic(fmu_dir: str, name: str = "PendulumIT2AFSTC", toml: str = "",
         assert c.step(t) == 0
         ua = c.get_reals(names["control"])
         ub = ctrl.step(t, np.array(xb), np.array(ref)).tolist()
+        if not (math.isfinite(ua[0]) and math.isfinite(ub[0])):
+            raise ValueError(f"generic: u is not finite at step {k} ({ua[0]}, {ub[0]})")
         diff = max(diff, abs(ua[0] - ub[0]))
         xa = pend(xa, ua[0])
         xb = pend(xb, ub[0])

@@ -14,21 +14,23 @@ pytestmark = pytest.mark.fmu
 def test_closed_loop_fmpy_equals_in_process():
     r = run_scenario("closed_loop", "IT2AFSTC", "IT2-AFSTC", "2000")
     assert r["rows"] == 2000 and r["finite"], r
-    assert r["max_diff"] <= 1e-12, r
+    assert r["reference"] == "cosim.inprocess.run_closed_loop", r
+    assert r["max_diff"] == 0.0, r  # README: the FMUs equal the in-process loop bit for bit
 
 
 @pytest.mark.parametrize("name", ["FSTC", "FSMC"])
 def test_baseline_closed_loops_equal_in_process(name):
     r = run_scenario("closed_loop", name, name, "500")
-    assert r["max_diff"] <= 1e-12, r
+    assert r["rows"] == 500 and r["max_diff"] == 0.0, r
 
 
 def test_libcosim_jacobi_equals_fmpy_jacobi():
     r = run_scenario("libcosim", "IT2AFSTC", "2000")
     assert r["ok"] and r["rows"] == 2000, r
-    assert r["max_diff"] <= 1e-9, r
-    # the Jacobi delay of one sample on u is real and visible (documented, not hidden)
-    assert r["jacobi_vs_gauss_seidel_x"] > 1e-6, r
+    assert r["max_diff"] == 0.0, r  # README: equals a plain fmpy Jacobi loop exactly (0.0)
+    # the Jacobi delay of one sample on u, as documented: the arm states of the two schemes
+    # differ by up to 0.5 rad in the first 2 s (measured 0.496)
+    assert 0.45 < r["jacobi_vs_gauss_seidel_x"] < 0.55, r
 
 
 @pytest.mark.parametrize("name,kind", [("IT2AFSTC", "controller"), ("FSTC", "controller"),
