@@ -28,8 +28,8 @@ def test_libcosim_jacobi_equals_fmpy_jacobi():
     r = run_scenario("libcosim", "IT2AFSTC", "2000")
     assert r["ok"] and r["rows"] == 2000, r
     assert r["max_diff"] == 0.0, r  # README: equals a plain fmpy Jacobi loop exactly (0.0)
-    # the Jacobi delay of one sample on u, as documented: the arm states of the two schemes
-    # differ by up to 0.5 rad in the first 2 s (measured 0.496)
+    # the Jacobi delay of one sample on u: the arm states (q, dq) of the two schemes differ by
+    # up to 0.496 (dq[2], rad/s) in the first 2 s; pinned +-10 %
     assert 0.45 < r["jacobi_vs_gauss_seidel_x"] < 0.55, r
 
 

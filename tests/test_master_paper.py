@@ -48,12 +48,14 @@ def test_gauss_seidel_equals_the_in_process_loop(gs):
     ref = reference_loop("IT2-AFSTC", H, T_END, coriolis="paper")
     a = sample_aligned(gs.data)  # row k: x(t_k), x_d(t_k), u_k
     n = len(a)
+    assert n == round(T_END / H) and len(ref["x"]) >= n, (n, len(ref["x"]))
     x = np.column_stack([a[v] for v in X])
     u = np.column_stack([a[v] for v in U])
-    np.testing.assert_allclose(x, ref["x"][:n], rtol=0, atol=1e-12)
-    np.testing.assert_allclose(u, ref["u"][:n], rtol=0, atol=1e-12)
+    # README: the FMUs equal the in-process loop bit for bit
+    np.testing.assert_array_equal(x, ref["x"][:n])
+    np.testing.assert_array_equal(u, ref["u"][:n])
     qd = np.column_stack([a["Reference.q_ref[1]"], a["Reference.q_ref[2]"]])
-    np.testing.assert_allclose(qd, ref["ref"][:n, :2], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(qd, ref["ref"][:n, :2])
 
 
 def _inprocess_columns(traj):
@@ -75,18 +77,17 @@ def test_gauss_seidel_equals_cosim_inprocess(gs):
                            h=H, t_end=T_END)
     x, u = _inprocess_columns(traj)
     a = sample_aligned(gs.data)
-    n = min(len(a), len(x))
-    np.testing.assert_allclose(np.column_stack([a[v] for v in X])[:n], x[:n], rtol=0,
-                               atol=1e-12)
-    np.testing.assert_allclose(np.column_stack([a[v] for v in U])[:n], u[:n], rtol=0,
-                               atol=1e-12)
+    assert len(a) == len(x) == len(u) == round(T_END / H), (len(a), len(x), len(u))
+    np.testing.assert_array_equal(np.column_stack([a[v] for v in X]), x)
+    np.testing.assert_array_equal(np.column_stack([a[v] for v in U]), u)
 
 
 def test_libcosim_equals_master_jacobi(ssp, jacobi):
     names = X + U + ["Reference.q_ref[1]"]
     lc = run_libcosim(ssp, H, T_END, names)
-    for v in names:
-        np.testing.assert_allclose(lc[v], jacobi.data[v][1:], rtol=0, atol=1e-9, err_msg=v)
+    for v in names:  # README: with the time-grid snap, exactly equal (0.0 over 2 s)
+        assert len(lc[v]) == len(jacobi.data) - 1, (v, len(lc[v]), len(jacobi.data))
+        np.testing.assert_array_equal(lc[v], jacobi.data[v][1:], err_msg=v)
 
 
 def test_jacobi_delay_is_measured(gs, jacobi, tmp_path_factory):
@@ -100,8 +101,12 @@ def test_jacobi_delay_is_measured(gs, jacobi, tmp_path_factory):
     a_gs = sample_aligned(gs.data)
     a_j = sample_aligned(jacobi.data)
     m_gs, m_j = metrics(a_gs), metrics(a_j)
-    # the controller is the same; in Jacobi the arm applies u_(k-1): the loops differ
-    assert np.max(np.abs(a_gs["Arm.q[1]"] - a_j["Arm.q[1]"])) > 1e-6
+    # the controller is the same; in Jacobi the arm applies u_(k-1): the loops differ. Pinned
+    # to the measured magnitudes (+-10 %) over the first 2 s: arm angles by up to 0.0448 rad
+    # (q[2]), velocities by up to 0.496 rad/s (dq[2])
+    diff = {v: float(np.max(np.abs(a_gs[v] - a_j[v]))) for v in X}
+    assert 0.040 < max(diff["Arm.q[1]"], diff["Arm.q[2]"]) < 0.050, diff
+    assert 0.45 < max(diff["Arm.dq[1]"], diff["Arm.dq[2]"]) < 0.55, diff
     # ... and in Jacobi the arm's input lags the controller's output by one period
     report = {"gauss_seidel": m_gs, "jacobi": m_j,
               "max_abs_dq": float(np.max(np.abs(a_gs["Arm.q[1]"] - a_j["Arm.q[1]"])))}

@@ -51,10 +51,11 @@ def test_fmu_study_equals_the_in_process_study(fmu_dir, tmp_path):
         assert a["steps_per_s"] > 0 and a["wall_s"] > 0
         for key in ("rms_e", "rms_e_ss", "max_e_ss", "iae", "tv_u", "tv_u_per_s_ss", "peak_u",
                     "chattering_ss"):
-            np.testing.assert_allclose(a[key], b[key], rtol=0, atol=1e-12)
+            assert a[key] == b[key], (run.name, key, a[key], b[key])  # bit for bit
     assert (tmp_path / "fmu" / "paper_IT2AFSTC.ssp").is_file()
     assert (tmp_path / "fmu" / "paper_FSMC.ssp").is_file()
     a = np.loadtxt(tmp_path / "fmu" / "IT2-AFSTC.csv", delimiter=",", skiprows=1)
     b = np.loadtxt(tmp_path / "inproc" / "IT2-AFSTC.csv", delimiter=",", skiprows=1)
-    np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+    assert a.shape == b.shape == (1500, a.shape[1]), (a.shape, b.shape)
+    np.testing.assert_array_equal(a, b)
     assert "FMUs under cosim.master" in (tmp_path / "fmu" / "report.md").read_text()
