@@ -220,7 +220,7 @@ def test_params_replace_and_dict():
         ({"coriolis": "lagrangian"}, "coriolis"),
         ({"m1": 0.0}, "m1"),
         ({"l2": -1.0}, "l2"),
-        ({"g": float("nan")}, "g"),
+        ({"g": float("nan")}, r"^g must be a finite real number, got nan"),
         ({"dm1": 2.0}, "dm1"),
         ({"d_amp": (1.0, 2.0, 3.0)}, "d_amp"),
         ({"d_vel": (1.0, float("inf"))}, "d_vel"),
@@ -233,11 +233,11 @@ def test_bad_params(kwargs, word):
 
 def test_bad_inputs():
     p = ArmParams()
-    with pytest.raises(ValueError, match="x"):
+    with pytest.raises(ValueError, match=r"^x must have shape \(4,\), got shape \(3,\)"):
         arm_rhs(0.0, [1.0, 2.0, 3.0], [0, 0], p)
-    with pytest.raises(ValueError, match="u"):
+    with pytest.raises(ValueError, match=r"^u must be finite, got \[0.0, nan\]"):
         arm_rhs(0.0, [1.0, 2.0, 3.0, 4.0], [0, float("nan")], p)
-    with pytest.raises(ValueError, match="t"):
+    with pytest.raises(ValueError, match=r"^t must be a finite real number, got inf"):
         arm_rhs(float("inf"), [1.0, 2.0, 3.0, 4.0], [0, 0], p)
     with pytest.raises(ValueError, match="params"):
         arm_rhs(0.0, [1.0, 2.0, 3.0, 4.0], [0, 0], {"m1": 2})
@@ -246,13 +246,13 @@ def test_bad_inputs():
     with pytest.raises(ValueError, match="x0"):
         ArmSimulator(p, x0=[1.0, 2.0])
     sim = ArmSimulator(p)
-    with pytest.raises(ValueError, match="h"):
+    with pytest.raises(ValueError, match=r"^h must be > 0 \(range \(0, inf\)\), got -0.001"):
         sim.advance(0.0, -1e-3, (0.0, 0.0))
-    with pytest.raises(ValueError, match="u"):
+    with pytest.raises(ValueError, match=r"^u must be finite, got \[0.0, inf\]"):
         sim.advance(0.0, 1e-3, (0.0, float("inf")))
-    with pytest.raises(ValueError, match="u"):
+    with pytest.raises(ValueError, match=r"^u must have shape \(2,\), got length 1"):
         sim.advance(0.0, 1e-3, (0.0,))
-    with pytest.raises(ValueError, match="u"):
+    with pytest.raises(ValueError, match=r"^u must be an array of 2 finite reals, got 3.0"):
         sim.advance(0.0, 1e-3, 3.0)
     assert sim.t == 0.0 and np.array_equal(sim.x, [1.2, 0.4, 0.0, 0.0])  # unchanged
     with pytest.raises(ValueError, match="diverged"):

@@ -42,5 +42,5 @@ def test_bad_inputs():
         SinusoidReference(phase=(0.0, float("nan")))
     with pytest.raises(ValueError, match="amplitude"):
         SinusoidReference(amplitude=3.0)
-    with pytest.raises(ValueError, match="t"):
+    with pytest.raises(ValueError, match=r"^t must be a finite real number, got nan"):
         SinusoidReference().evaluate(float("nan"))

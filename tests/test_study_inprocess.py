@@ -129,7 +129,7 @@ def test_exception_in_controller_is_recorded():
 
 
 def test_bad_arguments():
-    with pytest.raises(ValueError, match="h"):
+    with pytest.raises(ValueError, match=r"^h must be > 0 \(range \(0, inf\)\), got 0.0"):
         run_closed_loop(PD(), h=0.0, t_end=1.0)
     with pytest.raises(ValueError, match="t_end"):
         run_closed_loop(PD(), h=1e-3, t_end=0.0)

@@ -72,9 +72,9 @@ def test_50hz_sine_keeps_its_rms():
 
 
 def test_bad_inputs():
-    with pytest.raises(ValueError, match="h"):
+    with pytest.raises(ValueError, match=r"^h must be > 0 \(range \(0, inf\)\), got 0.0"):
         compute_metrics(T, T, T, 0.0)
-    with pytest.raises(ValueError, match="e"):
+    with pytest.raises(ValueError, match=r"^e must have \d+ rows \(one per time sample\), got \d+"):
         compute_metrics(T, T[:-1], T, H)
     with pytest.raises(ValueError, match="ss_start"):
         compute_metrics(T, T, T, H, ss_start=30.0)
