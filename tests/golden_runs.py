@@ -56,7 +56,8 @@ def moved(old: dict, new: dict, rtol: float = RTOL) -> list[str]:
     lines = []
     for run in sorted(set(old) | set(new)):
         if run not in new or run not in old:
-            lines.append(f"run {run}: {'missing from the new results' if run not in new else 'not in the golden file'}")
+            where = "missing from the new results" if run not in new else "not in the golden file"
+            lines.append(f"run {run}: {where}")
             continue
         for key in sorted(set(old[run]) | set(new[run])):
             if key not in new[run] or key not in old[run]:
