@@ -263,3 +263,22 @@ def test_u_max_clips_both_sides_on_every_step():
         hits["high"] += int(np.sum(u_free > u_max))
         hits["inside"] += int(np.sum(np.abs(u_free) < u_max))
     assert min(hits.values()) > 20, hits
+
+
+def test_reported_b_gain_at_s_exactly_zero_uses_sign_plus_one():
+    """reaching.FuzzySuperTwisting.gains: ``sign(0) = +1``, so b = -(xi_b . theta_b) at s = 0."""
+    cfg = paper_config("IT2-AFSTC")
+    ctrl = make_controller(cfg)
+    for k in range(200):
+        x, r = inputs_at(k)
+        ctrl.step(k * H, x, r)
+    k = 200
+    r = ref_at(k * H)
+    ctrl.step(k * H, np.concatenate([r[:2], r[2:4]]), r)  # x = x_d: e = e' = 0, s = 0
+    assert ctrl.s.tolist() == [0.0, 0.0]
+    for i in range(2):
+        _, afs = separate_systems(ctrl.bank)[f"b[{i + 1}]"]
+        th = ctrl.system_theta(f"b[{i + 1}]")
+        y, _, _ = afs.evaluate(np.array([0.0]), th)
+        assert abs(y[0]) > 1e-6
+        assert ctrl.gains[i, 1] == pytest.approx(-y[0], rel=1e-12)

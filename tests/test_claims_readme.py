@@ -113,3 +113,35 @@ def test_half_unit_reads_the_printed_precision():
     assert agrees(0.009344, "0.00934") and not agrees(0.009346, "0.00934")
     assert not agrees(math.nan, "1") and agrees(float(np.float64(13.84)), "13.8")
     assert re.fullmatch(r"\d", "7")
+
+
+@pytest.mark.fmu
+def test_the_delay_a_jacobi_host_adds(study, tmp_path):
+    """README "The delay a Jacobi host adds" (``cosim paper --algorithm jacobi``, 20 s)."""
+    from _fmu_support import built_fmus
+
+    from cosim.experiments import PAPER_RUNS
+    from cosim.paper_fmu import run_paper_through_fmus
+
+    runs = tuple(r for r in PAPER_RUNS if r.name in ("IT2-AFSTC", "FSTC", "FSMC", "FSMC-high"))
+    res = run_paper_through_fmus(tmp_path, t_end=20.0, runs=runs, fmu_dir=built_fmus(),
+                                 algorithm="jacobi", figures=False, csv=False)
+    assert res["rebuilt"] == []
+    jac, gs = res["metrics"], study[20.0]
+    for run in runs:
+        assert jac[run.name]["status"] == "ok" and jac[run.name]["rows"] == 20000, run.name
+    it2 = jac["IT2-AFSTC"]
+    assert agrees(it2["rms_e_ss"][0], "0.0167") and agrees(it2["rms_e_ss"][1], "0.00646"), it2
+    rise = it2["rms_e_ss"][0] / gs["IT2-AFSTC"]["rms_e_ss"][0] - 1.0
+    assert agrees(100 * rise, "79"), rise
+    assert agrees(it2["max_e_ss"][0], "0.0766"), it2["max_e_ss"]
+    for base in ("FSTC", "FSMC"):  # "the baselines' errors change by under 1 %"
+        for key in ("rms_e", "rms_e_ss"):
+            for j in range(2):
+                change = abs(jac[base][key][j] / gs[base][key][j] - 1.0)
+                assert change < 0.01, (base, key, j, change)
+    tv = jac["FSMC"]["tv_u_per_s_ss"]
+    assert agrees(tv[0], "147") and agrees(tv[1], "14.2"), tv
+    assert agrees(jac["FSMC-high"]["tv_u_per_s_ss"][0], "791"), jac["FSMC-high"]
+    ratio = tv[1] / jac["FSTC"]["tv_u_per_s_ss"][1]
+    assert agrees(ratio, "3.5"), ratio
