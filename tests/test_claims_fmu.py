@@ -40,3 +40,15 @@ def test_every_controller_output_equals_the_in_process_controller(fmu, config):
     assert r["s_signs"] == ["+0", "+1", "-0", "-1"], r
     if fmu != "FSMC":
         assert r["b_nonzero"] > 100, r
+
+
+def test_the_record_comparator_refuses_nan_and_length_mismatch():
+    from _fmu_scenarios import max_diff
+
+    assert max_diff([[1.0, 2.0]], [[1.0, 2.5]]) == 0.5
+    with pytest.raises(ValueError, match=r"records have 2 and 1 rows"):
+        max_diff([[1.0], [2.0]], [[1.0]])
+    with pytest.raises(ValueError, match=r"row 0 has 2 and 1 columns"):
+        max_diff([[1.0, 2.0]], [[1.0]])
+    with pytest.raises(ValueError, match=r"row 1, column 0 is not finite \(nan, 2.0\)"):
+        max_diff([[1.0], [float("nan")]], [[1.0], [2.0]])
