@@ -1,7 +1,7 @@
 """FMI 2.0 co-simulation slaves of the controllers: IT2AFSTC, FSTC, FSMC and a generic one.
 
 Thin adapters over :mod:`fmu_controller.controllers` (all FMI concerns live in
-:mod:`fmu_controller.fmi_adapter`). The control period is the host's communication step: in
+:mod:`fmu_export.pythonfmu_adapter`). The control period is the host's communication step: in
 ``do_step(t_k, h)`` the slave calls ``ctrl.step(t_k, x(t_k), x_d(t_k))`` with the inputs the host
 set at ``t_k`` and publishes ``u_k``, which the plant holds over ``[t_k, t_k + h]``
 (DESIGN.md "Discretisation and timing"). Outputs are therefore sampled-data values
@@ -21,7 +21,22 @@ import json
 import math
 from typing import Any, ClassVar
 
-from .fmi_adapter import FmiAdapter, FmuFailure, Var, check_finite
+if __package__ and "." in __package__:  # bundled inside an FMU as <unique>.fmu_controller
+    from ..fmu_export.pythonfmu_adapter import (
+        UNIT_DEFINITIONS,
+        FmiAdapter,
+        FmuFailure,
+        Var,
+        check_finite,
+    )
+else:  # pragma: no cover - used when the project is installed
+    from fmu_export.pythonfmu_adapter import (
+        UNIT_DEFINITIONS,
+        FmiAdapter,
+        FmuFailure,
+        Var,
+        check_finite,
+    )
 
 __all__ = [
     "FSMC",
@@ -115,8 +130,6 @@ def validate_generic_config(config: dict[str, Any]) -> None:
     if len(set(names)) != len(names):
         raise ValueError("[fmu.variables]: variable names must be unique")
     units = dict(config.get("fmu", {}).get("units", {}))
-    from .fmi_adapter import UNIT_DEFINITIONS
-
     for u in [*iface.state_units, *iface.reference_units, iface.control_unit]:
         if u is not None and u not in UNIT_DEFINITIONS and u not in units:
             raise ValueError(f"unit {u!r} is neither predefined {sorted(UNIT_DEFINITIONS)} nor "
@@ -255,8 +268,6 @@ class ControllerSlave(FmiAdapter):
         return out
 
     def to_xml(self, model_options: dict[str, str] | None = None):  # noqa: D102
-        from .fmi_adapter import UNIT_DEFINITIONS
-
         extra = self._units()
         added = [u for u in extra if u not in UNIT_DEFINITIONS]
         for u in added:

@@ -2,7 +2,8 @@
 
 Thin adapters over :class:`fmu_plant.arm.ArmSimulator` and
 :class:`fmu_plant.reference.SinusoidReference`; all FMI concerns live in
-``fmu_controller.fmi_adapter``. Variable names: see the README section "FMU variables".
+:mod:`fmu_export.pythonfmu_adapter`. Variable names: see the README section
+"FMU variables".
 
 Timing (DESIGN.md "Discretisation and timing"): ``TwoLinkArm.do_step(t, h)`` integrates the arm
 over ``[t, t + h]`` with the torque input held and publishes ``x(t + h)``;
@@ -17,9 +18,9 @@ import math
 from typing import Any
 
 if __package__ and "." in __package__:  # bundled inside an FMU as <unique>.fmu_plant
-    from ..fmu_controller.fmi_adapter import FmiAdapter, FmuFailure, Var, check_finite
+    from ..fmu_export.pythonfmu_adapter import FmiAdapter, FmuFailure, Var, check_finite
 else:  # pragma: no cover - used when the project is installed
-    from fmu_controller.fmi_adapter import FmiAdapter, FmuFailure, Var, check_finite
+    from fmu_export.pythonfmu_adapter import FmiAdapter, FmuFailure, Var, check_finite
 
 from .arm import INTEGRATORS, ArmParams, ArmSimulator
 from .reference import SinusoidReference

@@ -141,8 +141,10 @@ def test_archive_is_compressed_self_contained_and_unique(name):
     assert slavemodule.startswith(f"{name}_") and slavemodule.endswith("_slave")
     unique = slavemodule[: -len("_slave")]
     assert f"resources/{unique}/__init__.py" in names
-    assert f"resources/{unique}/fmu_controller/fmi_adapter.py" in names
+    assert f"resources/{unique}/fmu_export/pythonfmu_adapter.py" in names
     assert f"resources/{unique}/build_info.json" in names
+    if name in ("TwoLinkArm", "Reference"):  # the plant borrows nothing from the controller
+        assert not any(n.startswith(f"resources/{unique}/fmu_controller/") for n in names)
     assert not any("__pycache__" in n for n in names)
     assert not any(n.startswith("resources/fmu_") for n in names)  # nothing under shared names
 

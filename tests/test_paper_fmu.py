@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import json
 
 import numpy as np
@@ -25,8 +26,9 @@ def fmu_dir(tmp_path_factory):
 def test_up_to_date_fmus_are_not_rebuilt_and_stale_ones_are(fmu_dir, monkeypatch):
     build = load_build_script()
     assert build.ensure_built(fmu_dir, NAMES) == []
-    real = build.source_hash
-    monkeypatch.setattr(build, "source_hash",
+    impl = importlib.import_module(build.ensure_built.__module__)  # the cache's own module
+    real = impl.source_hash
+    monkeypatch.setattr(impl, "source_hash",
                         lambda name: "0" * 64 if name == "Reference" else real(name))
     assert [p.name for p in build.ensure_built(fmu_dir, NAMES)] == ["Reference.fmu"]
 

@@ -1,13 +1,11 @@
-"""Thin FMI 2.0 co-simulation adapter shared by every slave of this project (pythonfmu 0.7).
+"""Thin FMI 2.0 co-simulation adapter shared by every pythonfmu slave of this project (0.7).
 
 The slaves translate FMI variables to and from the pure-numpy controller and plant objects; this
-module holds everything that is about FMI and pythonfmu and nothing about the models:
+module holds everything that is about pythonfmu and nothing about the models:
 
-* a declarative variable table (:class:`Var`) with units, descriptions, min/max, causality,
-  variability, initial and output dependencies, registered with pythonfmu and rendered into a
-  complete ``modelDescription.xml`` (``to_xml`` override: UnitDefinitions, VendorAnnotations with
-  the build's Python/numpy/pythonfmu versions, ModelStructure Outputs and InitialUnknowns with
-  dependencies, ``variability="discrete"`` for Integer/Boolean, a GUID fixed by the build);
+* the slave's variable table (:class:`~fmu_export.model_description.Var`), registered with
+  pythonfmu and rendered by :func:`~fmu_export.model_description.render_model_description`
+  (the ``to_xml`` override: a complete ``modelDescription.xml`` with a GUID fixed by the build);
 * error containment (DESIGN.md section 4): a Python exception anywhere in a pythonfmu callback
   becomes fmi2Fatal and may crash the host afterwards, so setters store without raising, getters
   never raise, :meth:`FmiAdapter.do_step` validates and catches everything, logs a message naming
@@ -28,13 +26,14 @@ import json
 import math
 import sys
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from typing import Any, ClassVar
-from xml.etree.ElementTree import Element, SubElement
+from xml.etree.ElementTree import Element
 
 from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real, String
+
+from .model_description import _TYPES, UNIT_DEFINITIONS, Var, render_model_description
 
 __all__ = [
     "UNIT_DEFINITIONS",
@@ -46,113 +45,8 @@ __all__ = [
     "check_nonnegative",
 ]
 
-#: SI base-unit exponents of the units the slaves use (FMI 2.0 ``<BaseUnit>`` attributes).
-UNIT_DEFINITIONS: dict[str, dict[str, int]] = {
-    "rad": {"rad": 1},
-    "rad/s": {"rad": 1, "s": -1},
-    "rad/s2": {"rad": 1, "s": -2},
-    "N.m": {"kg": 1, "m": 2, "s": -2},
-    "s": {"s": 1},
-    "1/s": {"s": -1},
-    "kg": {"kg": 1},
-    "m": {"m": 1},
-    "m/s2": {"m": 1, "s": -2},
-    "N.m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1},
-    # learning rates, learned gains and singular values: their physical units depend on the
-    # plant (b_i's would need a fractional exponent), so they are declared dimensionless
-    "1": {},
-}
-
-_TYPES = ("Real", "Integer", "Boolean", "String")
-
-
 class FmuFailure(Exception):
     """A problem the slave reports to the host as fmi2Discard (message names variable and value)."""
-
-
-@dataclass
-class Var:
-    """One FMI scalar variable of a slave.
-
-    Parameters
-    ----------
-    name : str
-        Structured FMI name, e.g. ``"q[1]"`` or ``"gamma_g[1,2]"``.
-    type : {"Real", "Integer", "Boolean", "String"}
-    causality : {"input", "output", "parameter", "local"}
-    start : float, int, bool or str
-        Start value (the default value of parameters and inputs; the value of outputs with
-        ``initial="exact"``). Ignored in the XML when ``initial == "calculated"``.
-    variability : str, optional
-        Default: ``continuous`` for Real inputs/outputs, ``discrete`` for other inputs/outputs,
-        ``fixed`` for parameters.
-    initial : {"exact", "calculated"}, optional
-        Only for outputs; default ``"exact"``.
-    unit, description : str, optional
-    min, max : float, optional
-        Declared range (the slave still validates at initialization).
-    depends : sequence of str, optional
-        For outputs: the inputs the output depends on directly (FMI ``dependencies``); the
-        empty default means no direct feedthrough (the output changes only in doStep).
-    init_depends : sequence of str, optional
-        For calculated outputs: the parameters they are computed from at initialization.
-    """
-
-    name: str
-    type: str
-    causality: str
-    start: Any = None
-    variability: str | None = None
-    initial: str | None = None
-    unit: str | None = None
-    description: str | None = None
-    min: float | None = None
-    max: float | None = None
-    depends: Sequence[str] = ()
-    init_depends: Sequence[str] | None = None
-
-    def __post_init__(self) -> None:
-        if self.type not in _TYPES:
-            raise ValueError(f"Var {self.name}: type must be one of {_TYPES}, got {self.type!r}")
-        if self.causality not in ("input", "output", "parameter", "local"):
-            raise ValueError(f"Var {self.name}: bad causality {self.causality!r}")
-        if self.variability is None:
-            if self.causality == "parameter":
-                self.variability = "fixed"
-            elif self.type == "Real":
-                self.variability = "continuous"
-            else:
-                self.variability = "discrete"
-        if self.type != "Real" and self.variability == "continuous":
-            raise ValueError(f"Var {self.name}: only Real variables can be continuous")
-        if self.causality == "output" and self.initial is None:
-            self.initial = "exact"
-        if self.unit is not None and self.unit not in UNIT_DEFINITIONS:
-            raise ValueError(f"Var {self.name}: unit {self.unit!r} not in UNIT_DEFINITIONS")
-
-    def coerce(self, value: Any) -> Any:
-        """Convert a value coming from the host to this variable's Python type (never raises)."""
-        try:
-            if self.type == "Real":
-                return float(value)
-            if self.type == "Integer":
-                return int(value)
-            if self.type == "Boolean":
-                return bool(value)
-            return str(value)
-        except Exception:  # noqa: BLE001 - a setter must never raise
-            return float("nan") if self.type == "Real" else value
-
-
-def _fmt(value: Any, type_: str) -> str:
-    """Render a start/min/max value for the XML (floats with round-trip precision)."""
-    if type_ == "Real":
-        return repr(float(value))
-    if type_ == "Integer":
-        return str(int(value))
-    if type_ == "Boolean":
-        return "true" if value else "false"
-    return str(value)
 
 
 def check_finite(name: str, value: float) -> float:
@@ -555,83 +449,11 @@ class FmiAdapter(Fmi2Slave):
         opts = dict(self.fmu_options)
         for key, value in (model_options or {}).items():
             opts[key] = value
-        attrib = {
-            "fmiVersion": "2.0",
-            "modelName": self.modelName,
-            "guid": str(self.guid),
-            "description": self.description or self.modelName,
-            "author": self.author,
-            "version": self.version,
-            "license": self.license,
-            "generationTool": f"build_fmus.py with PythonFMU {self.fmu_build.get('pythonfmu', '')}"
+        return render_model_description(
+            self.specs, model_name=self.modelName, guid=str(self.guid),
+            description=self.description or self.modelName, author=self.author,
+            version=self.version, license=self.license,
+            generation_tool=f"build_fmus.py with PythonFMU {self.fmu_build.get('pythonfmu', '')}"
             .strip(),
-            "variableNamingConvention": "structured",
-            "numberOfEventIndicators": "0",
-        }
-        root = Element("fmiModelDescription", attrib)
-        cs = {"modelIdentifier": self.modelName}
-        for key, value in opts.items():
-            cs[key] = str(value).lower()
-        cs["canNotUseMemoryManagementFunctions"] = "true"
-        SubElement(root, "CoSimulation", cs)
-
-        units = sorted({s.unit for s in self.specs if s.unit})
-        if units:
-            ud = SubElement(root, "UnitDefinitions")
-            for u in units:
-                ue = SubElement(ud, "Unit", {"name": u})
-                SubElement(ue, "BaseUnit", {k: str(e) for k, e in UNIT_DEFINITIONS[u].items()})
-
-        cats = SubElement(root, "LogCategories")
-        for cat, desc in self.log_categories.items():
-            SubElement(cats, "Category", {"name": cat, "description": desc})
-
-        t0, t1, dt = self.fmu_experiment
-        SubElement(root, "DefaultExperiment",
-                   {"startTime": repr(t0), "stopTime": repr(t1), "stepSize": repr(dt)})
-
-        va = SubElement(root, "VendorAnnotations")
-        tool = SubElement(va, "Tool", {"name": "it2afstc-fmu"})
-        SubElement(tool, "Build", {k: str(v) for k, v in sorted(self.fmu_build.items())})
-
-        mv = SubElement(root, "ModelVariables")
-        index = {}
-        for i, s in enumerate(self.specs):
-            index[s.name] = i + 1
-            sv_attrib = {"name": s.name, "valueReference": str(i)}
-            if s.description:
-                sv_attrib["description"] = s.description
-            sv_attrib["causality"] = s.causality
-            sv_attrib["variability"] = s.variability
-            if s.causality == "output":
-                sv_attrib["initial"] = s.initial
-            sv = SubElement(mv, "ScalarVariable", sv_attrib)
-            t_attrib = {}
-            if s.unit:
-                t_attrib["unit"] = s.unit
-            if s.min is not None:
-                t_attrib["min"] = _fmt(s.min, s.type)
-            if s.max is not None:
-                t_attrib["max"] = _fmt(s.max, s.type)
-            if s.start is not None and not (s.causality == "output" and s.initial == "calculated"):
-                t_attrib["start"] = _fmt(s.start, s.type)
-            SubElement(sv, s.type, t_attrib)
-
-        ms = SubElement(root, "ModelStructure")
-        outs = [s for s in self.specs if s.causality == "output"]
-        if outs:
-            oe = SubElement(ms, "Outputs")
-            for s in outs:
-                SubElement(oe, "Unknown", {
-                    "index": str(index[s.name]),
-                    "dependencies": " ".join(str(index[d]) for d in s.depends),
-                })
-        calc = [s for s in outs if s.initial == "calculated"]
-        if calc:
-            ie = SubElement(ms, "InitialUnknowns")
-            for s in calc:
-                a = {"index": str(index[s.name])}
-                if s.init_depends is not None:
-                    a["dependencies"] = " ".join(str(index[d]) for d in s.init_depends)
-                SubElement(ie, "Unknown", a)
-        return root
+            cosim_options=opts, log_categories=self.log_categories,
+            experiment=self.fmu_experiment, build=self.fmu_build)

@@ -1,0 +1,184 @@
+"""Building the project's pythonfmu FMUs, and the build cache.
+
+Owns the table of standard FMUs (:data:`STANDARD_FMUS`), :func:`build_fmu` (one FMU: bundle,
+pythonfmu's builder, deterministic rewrite), :func:`build_all`, and the cache that rebuilds only
+what changed: :func:`source_hash` (what a fresh build would record), :func:`recorded_source_hash`
+(what a built FMU records), :func:`outdated` and :func:`ensure_built` (rebuild in a child
+process). ``build_fmus.py`` is the command line over this module.
+
+Builds are reproducible: the GUID and the unique package name derive from the source hash, the
+modelDescription carries no timestamp, and the archive is rewritten deterministically
+(:mod:`fmu_export.archive`).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import sys
+import tempfile
+import uuid
+import zipfile
+from pathlib import Path
+from typing import Any
+from xml.etree import ElementTree as ET
+
+from .archive import rewrite_archive
+from .bundle import ROOT, script_text, source_digest, stage_bundle, versions
+
+__all__ = ["STANDARD_FMUS", "build_all", "build_fmu", "ensure_built", "load_toml", "outdated",
+           "recorded_source_hash", "source_hash"]
+
+#: The export code every pythonfmu FMU ships (not the native glue).
+_EXPORT = "fmu_export:__init__.py,model_description.py,pythonfmu_adapter.py"
+
+#: Name -> (slave class in its module, packages shipped, module holding the class).
+#: A package entry "pkg" ships every .py file of pkg; "pkg:a.py,b.py" only those files.
+STANDARD_FMUS: dict[str, tuple[str, tuple[str, ...], str]] = {
+    "IT2AFSTC": ("IT2AFSTC", (_EXPORT, "fmu_controller"), "fmu_controller.fmu_slaves"),
+    "FSTC": ("FSTC", (_EXPORT, "fmu_controller"), "fmu_controller.fmu_slaves"),
+    "FSMC": ("FSMC", (_EXPORT, "fmu_controller"), "fmu_controller.fmu_slaves"),
+    "TwoLinkArm": ("TwoLinkArm", (_EXPORT, "fmu_plant"), "fmu_plant.fmu_slaves"),
+    "Reference": ("Reference", (_EXPORT, "fmu_plant"), "fmu_plant.fmu_slaves"),
+}
+
+_NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,63}$")
+
+
+def load_toml(path: str | Path) -> dict[str, Any]:
+    """Read a TOML file (tomllib, or tomli on Python < 3.11)."""
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+        import tomli as tomllib
+    with open(path, "rb") as f:
+        return tomllib.load(f)
+
+
+def _validate_generic(config: dict[str, Any]) -> None:
+    """Fail early (at build time) on a configuration the generic controller rejects."""
+    sys.path.insert(0, str(ROOT))
+    try:
+        from fmu_controller.fmu_slaves import validate_generic_config
+
+        validate_generic_config(config)
+    finally:
+        sys.path.remove(str(ROOT))
+
+
+def build_fmu(name: str, out: str | Path, cls: str | None = None,
+              packages: tuple[str, ...] | None = None, module: str | None = None,
+              config: dict[str, Any] | None = None) -> Path:
+    """Build one FMU ``<out>/<name>.fmu`` and return its path.
+
+    Parameters
+    ----------
+    name : str
+        FMU name = model identifier = slave class name (letters, digits, underscore).
+    out : path
+        Output folder (created).
+    cls, packages, module : optional
+        Base slave class, shipped packages and the module holding the class; default from
+        :data:`STANDARD_FMUS`, or the generic controller when ``config`` is given.
+    config : dict, optional
+        Generic controller configuration (the parsed TOML, see the README): builds a
+        ``GenericController`` FMU.
+    """
+    import pythonfmu
+    from pythonfmu import FmuBuilder
+
+    if not (Path(pythonfmu.__file__).parent / "resources" / "binaries").is_dir():
+        # an FMU loaded in this process put its bundled copy of pythonfmu (no binaries) first
+        raise RuntimeError(f"pythonfmu imported from {pythonfmu.__file__} has no binaries (an "
+                           "FMU's bundled copy?); build FMUs in a fresh process")
+    if not _NAME_RE.match(name):
+        raise ValueError(f"FMU name {name!r} must match {_NAME_RE.pattern}")
+    if config is not None:
+        cls = cls or "GenericController"
+        packages = packages or STANDARD_FMUS["IT2AFSTC"][1]
+        module = module or "fmu_controller.fmu_slaves"
+    else:
+        if name not in STANDARD_FMUS and cls is None:
+            raise ValueError(f"unknown FMU {name!r}; known: {sorted(STANDARD_FMUS)}")
+        dcls, dpk, dmod = STANDARD_FMUS.get(name, (cls, packages, module))
+        cls, packages, module = cls or dcls, packages or dpk, module or dmod
+    extra = json.dumps(config, sort_keys=True) if config is not None else ""
+    digest = source_digest(name, packages, extra)
+    unique = f"{name}_{digest[:12]}"
+    guid = "{" + str(uuid.UUID(digest[:32])) + "}"
+    build = dict(versions())
+    build.update({"source_sha256": digest, "package": unique, "platforms": "linux64 win64"})
+    if config is not None:
+        _validate_generic(config)
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="build_fmus_") as td:
+        stage = Path(td) / "stage"
+        pkg_root = stage_bundle(stage, name, unique, packages, build)
+        script = stage / f"{unique}_slave.py"
+        script.write_text(script_text(name, unique, module, cls, guid, build, config))
+        raw = Path(td) / "raw"
+        sys.path.insert(0, str(stage))
+        try:
+            built = FmuBuilder.build_FMU(
+                script, dest=raw, project_files=[pkg_root],
+                needsExecutionTool=False,
+                canHandleVariableCommunicationStepSize=True,
+                canGetAndSetFMUstate=True,
+                canSerializeFMUstate=True,
+            )
+        finally:
+            sys.path.remove(str(stage))
+            for mod in [m for m in sys.modules if m == unique or m.startswith(unique + ".")
+                        or m == script.stem]:
+                del sys.modules[mod]
+        dest = out / f"{name}.fmu"
+        rewrite_archive(Path(built), dest, guid)
+    return dest
+
+
+def source_hash(name: str) -> str:
+    """The source hash a fresh build of the standard FMU ``name`` would record."""
+    _, packages, _ = STANDARD_FMUS[name]
+    return source_digest(name, packages, "")
+
+
+def recorded_source_hash(fmu: str | Path) -> str | None:
+    """The ``source_sha256`` a built FMU records in its modelDescription (None if absent)."""
+    try:
+        with zipfile.ZipFile(fmu) as z:
+            root = ET.fromstring(z.read("modelDescription.xml"))
+    except (OSError, KeyError, zipfile.BadZipFile, ET.ParseError):
+        return None
+    build = root.find("VendorAnnotations/Tool[@name='it2afstc-fmu']/Build")
+    return None if build is None else build.get("source_sha256")
+
+
+def outdated(out: str | Path, names: list[str] | None = None) -> list[str]:
+    """The standard FMUs of ``names`` missing from ``out`` or stale (their recorded source hash
+    differs from that of the current sources)."""
+    out = Path(out)
+    return [n for n in names or list(STANDARD_FMUS)
+            if recorded_source_hash(out / f"{n}.fmu") != source_hash(n)]
+
+
+def ensure_built(out: str | Path, names: list[str] | None = None) -> list[Path]:
+    """Build the standard FMUs of ``names`` that are missing from ``out`` or stale, in a child
+    process (a process that has loaded one of these FMUs imports the FMU's own pythonfmu copy,
+    which cannot build). Returns the FMUs that were (re)built."""
+    todo = outdated(out, names)
+    if todo:
+        import subprocess
+
+        proc = subprocess.run([sys.executable, str(ROOT / "build_fmus.py"), "--out", str(out),
+                               "--only", *todo], capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise RuntimeError(f"building {', '.join(todo)} failed: {proc.stderr.strip()}")
+    return [Path(out) / f"{n}.fmu" for n in todo]
+
+
+def build_all(out: str | Path = "dist", only: list[str] | None = None) -> list[Path]:
+    """Build the standard FMUs (all, or those named in ``only``) into ``out``."""
+    names = only or list(STANDARD_FMUS)
+    return [build_fmu(n, out) for n in names]
