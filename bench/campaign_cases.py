@@ -64,7 +64,9 @@ def _fmus(workdir: Path) -> Path:
 def measure(workdir: str | Path, runs: int = 16, stop_time: float = 10.0,
             worker_counts: tuple[int, ...] = (1, 2)) -> list[dict[str, Any]]:
     """Run the benchmark campaign once per worker count; one dict of figures each."""
-    from cosim.campaign import _make_client, load_spec, read_table, run_campaign
+    from cosim.campaign.execute import make_client, run_campaign
+    from cosim.campaign.spec import load_spec
+    from cosim.campaign.table import read_table
 
     workdir = Path(workdir)
     spec_path = workdir / "bench_campaign.toml"
@@ -72,7 +74,7 @@ def measure(workdir: str | Path, runs: int = 16, stop_time: float = 10.0,
     spec = load_spec(spec_path)
     rows: list[dict[str, Any]] = []
     for n in worker_counts:
-        client, cluster = _make_client(n, None)
+        client, cluster = make_client(n, None)
         try:
             client.wait_for_workers(n, timeout=120)
             meta = run_campaign(spec, workdir / f"campaign_w{n}", client=client, quiet=True,

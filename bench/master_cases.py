@@ -8,7 +8,7 @@
   next to a naive fmpy ``FMU2Slave`` loop (``getReal``/``setReal`` with lists per step).
 * :func:`run_libcosim`: run an SSP under libcosimpy (Jacobi) and collect chosen variables.
 * :func:`reference_loop`: the paper loop in-process from the math packages (the contract's
-  per-period timing), used when ``cosim.inprocess`` is not importable.
+  per-period timing), used when ``cosim.study.inprocess`` is not importable.
 * :func:`profile_paper`: cProfile of the master on the paper loop (top entries as text).
 """
 
@@ -23,8 +23,9 @@ from typing import Any
 
 import numpy as np
 
-from cosim.master import Master
-from cosim.ssp import Connection, System, write_paper_ssp, write_ssp
+from cosim.engine.master import Master
+from cosim.engine.ssp import Connection, System, write_ssp
+from cosim.study.paper_ssp import write_paper_ssp
 
 __all__ = [
     "build_paper_fmus",
@@ -97,7 +98,7 @@ def reference_loop(controller: str = "IT2-AFSTC", h: float = 1e-3, t_end: float 
 def _inprocess(controller: str, h: float, t_end: float, coriolis: str,
                integrator: str = "dp5", substep: float | None = None):
     try:
-        from cosim.inprocess import run_closed_loop
+        from cosim.study.inprocess import run_closed_loop
     except ImportError:
         return None
     from fmu_controller.controllers import paper_config
@@ -236,7 +237,7 @@ def bench_paper(t_end: float = 20.0, h: float = 1e-3, work_dir: str | Path | Non
         "fmu_wall_s": res.wall_s,
         "fmu_total_s": total,
         "inprocess_wall_s": inproc,
-        "inprocess_runner": "cosim.inprocess" if traj is not None else "bench.reference_loop",
+        "inprocess_runner": "cosim.study.inprocess" if traj is not None else "bench.reference_loop",
         "overhead_us_per_period": (res.wall_s - inproc) / periods * 1e6,
         "libcosim_wall_s": None,
     }
@@ -348,12 +349,12 @@ def jacobi_vs_gauss_seidel(t_end: float = 20.0, h: float = 1e-3,
                            fmu_dir: str | Path | None = None,
                            work_dir: str | Path | None = None) -> dict[str, Any]:
     """The delay a Jacobi host (libcosim) adds: the paper IT2-AFSTC loop under this master in
-    Jacobi and Gauss-Seidel mode, metrics (``cosim.metrics.compute_metrics``) of both and the
+    Jacobi and Gauss-Seidel mode, metrics (``cosim.study.metrics.compute_metrics``) of both and the
     differences Jacobi - Gauss-Seidel."""
     import tempfile
 
-    from cosim.metrics import compute_metrics
-    from cosim.results import sample_aligned
+    from cosim.engine.results import sample_aligned
+    from cosim.study.metrics import compute_metrics
 
     work = Path(work_dir) if work_dir else Path(tempfile.mkdtemp(prefix="cosim-jgs-"))
     ssp = paper_ssp(work, "IT2-AFSTC", fmu_dir)

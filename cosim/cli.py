@@ -1,8 +1,9 @@
 """The ``cosim`` command line: ``paper``, ``run``, ``validate``, ``plot``, ``sweep``.
 
-Each subcommand lives with the module that owns its concern and registers itself here through
-an ``add_*_parser(subparsers)`` function; this module only builds the parser and turns errors into
-one clear line (a traceback with ``--debug``).
+Each subcommand lives in the command module of the room that owns its concern
+(:mod:`cosim.engine.commands`, :mod:`cosim.study.commands`, :mod:`cosim.campaign.commands`) and
+registers itself here through an ``add_*_parser(subparsers)`` function; this module only
+builds the parser and turns errors into one clear line (a traceback with ``--debug``).
 """
 
 from __future__ import annotations
@@ -25,9 +26,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", dest="debug_global", action="store_true",
                         help="show tracebacks on errors (also accepted after the subcommand)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    from .campaign import add_sweep_parser
-    from .cli_run import add_plot_parser, add_run_parser, add_validate_parser
-    from .experiments import add_paper_parser
+    from .campaign.commands import add_sweep_parser
+    from .engine.commands import add_plot_parser, add_run_parser, add_validate_parser
+    from .study.commands import add_paper_parser
 
     add_paper_parser(sub)
     add_run_parser(sub)

@@ -184,12 +184,12 @@ def direct_loop(ctrl_config: str, n_steps: int):
 
 
 def inprocess_rows(ctrl_config: str, n_steps: int):
-    """cosim.inprocess.run_closed_loop if available, else :func:`direct_loop`."""
+    """cosim.study.inprocess.run_closed_loop if available, else :func:`direct_loop`."""
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     try:
         import numpy as np
 
-        from cosim.inprocess import run_closed_loop
+        from cosim.study.inprocess import run_closed_loop
         from fmu_controller.controllers import paper_config
         from fmu_plant.arm import ArmParams
 
@@ -202,7 +202,7 @@ def inprocess_rows(ctrl_config: str, n_steps: int):
         rows = np.hstack(cols).tolist()
         if len(rows) != n_steps:
             raise ValueError("trajectory length")
-        return rows, "cosim.inprocess.run_closed_loop"
+        return rows, "cosim.study.inprocess.run_closed_loop"
     except Exception as exc:  # noqa: BLE001 - fall back on the direct loop
         rows, label = direct_loop(ctrl_config, n_steps)
         return rows, f"{label} (run_closed_loop unavailable: {type(exc).__name__}: {exc})"

@@ -17,13 +17,10 @@ from pathlib import Path
 
 import pytest
 
-from cosim.campaign import (
-    NONDETERMINISTIC_COLUMNS,
-    CampaignError,
-    add_sweep_parser,
-    read_table,
-    run_campaign,
-)
+from cosim.campaign.commands import add_sweep_parser
+from cosim.campaign.execute import run_campaign
+from cosim.campaign.spec import NONDETERMINISTIC_COLUMNS, CampaignError
+from cosim.campaign.table import read_table
 
 ROOT = Path(__file__).resolve().parents[1]
 TEST_FMU = ROOT / "tests" / "fmus" / "campaign_test_abort.py"
@@ -97,7 +94,7 @@ def paper_spec(tmp_path_factory, fmus) -> Path:
 
 @pytest.fixture(scope="module")
 def fault_spec(tmp_path_factory) -> Path:
-    from cosim.ssp import System, write_ssp
+    from cosim.engine.ssp import System, write_ssp
 
     d = tmp_path_factory.mktemp("campaign_fault")
     subprocess.run([sys.executable, "-m", "pythonfmu", "build", "-f", str(TEST_FMU), "-d",

@@ -11,14 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.campaign import (
-    CampaignError,
-    add_sweep_parser,
-    expand_runs,
-    load_spec,
-    parse_spec,
-    prepare,
-)
+from cosim.campaign.commands import add_sweep_parser
+from cosim.campaign.execute import prepare
+from cosim.campaign.spec import CampaignError, expand_runs, load_spec, parse_spec
 
 ROOT = Path(__file__).resolve().parents[1]
 SPECS = ROOT / "cosim" / "specs"

@@ -1,4 +1,4 @@
-"""CLI subcommands run / validate / plot (through cosim.cli_run's parsers)."""
+"""CLI subcommands run / validate / plot (through cosim.engine.commands's parsers)."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import pytest
 from fmus.build_test_fmus import build_all
 
 from cosim.cli import main
-from cosim.results import read_result
-from cosim.ssp import Connection, System, write_ssp
+from cosim.engine.results import read_result
+from cosim.engine.ssp import Connection, System, write_ssp
 
 
 @pytest.fixture(scope="session")

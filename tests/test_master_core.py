@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from fmus.build_test_fmus import build_all
 
-from cosim.master import Master, MasterError
-from cosim.results import read_result, sample_aligned, write_csv, write_npz, write_run
-from cosim.ssp import Connection, System, read_system, write_ssp
+from cosim.engine.master import Master, MasterError
+from cosim.engine.results import read_result, sample_aligned, write_csv, write_npz, write_run
+from cosim.engine.ssp import Connection, System, read_system, write_ssp
 
 
 @pytest.fixture(scope="session")
@@ -201,7 +201,7 @@ def test_sample_aligned_shifts_controller_rows():
 
 
 def test_generated_loop_has_no_per_step_lookups(fmus):
-    from cosim.master import _Plan
+    from cosim.engine.master import _Plan
 
     m = Master(chain(fmus), step=0.1)
     plan = _Plan(m, m._record_list(None))

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from fmus.build_test_fmus import build_all
 
-from cosim.master import Master, MasterError
-from cosim.ssp import Connection, SSPError, System, read_system, write_ssp
+from cosim.engine.master import Master, MasterError
+from cosim.engine.ssp import Connection, SSPError, System, read_system, write_ssp
 
 
 @pytest.fixture(scope="session")

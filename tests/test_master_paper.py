@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from bench.master_cases import build_paper_fmus, paper_ssp, reference_loop, run_libcosim
-from cosim.master import Master
-from cosim.results import sample_aligned
+from cosim.engine.master import Master
+from cosim.engine.results import sample_aligned
 
 T_END = 2.0
 H = 1e-3
@@ -57,7 +57,7 @@ def test_gauss_seidel_equals_the_in_process_loop(gs):
 
 
 def _inprocess_columns(traj):
-    """x (N,4) and u (N,2) from cosim.inprocess's Trajectory."""
+    """x (N,4) and u (N,2) from cosim.study.inprocess's Trajectory."""
     for xs, us in (("x", "u"), ("state", "u")):
         if hasattr(traj, xs) and hasattr(traj, us):
             return np.asarray(getattr(traj, xs)), np.asarray(getattr(traj, us))
@@ -67,7 +67,7 @@ def _inprocess_columns(traj):
 
 
 def test_gauss_seidel_equals_cosim_inprocess(gs):
-    from cosim.inprocess import run_closed_loop
+    from cosim.study.inprocess import run_closed_loop
     from fmu_controller.controllers import paper_config
     from fmu_plant.arm import ArmParams
 

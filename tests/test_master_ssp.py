@@ -8,8 +8,8 @@ import pytest
 from fmus.build_test_fmus import build_all
 
 from bench.master_cases import run_libcosim
-from cosim.master import Master
-from cosim.ssp import Connection, System, read_system, validate_ssd_bytes, write_ssp
+from cosim.engine.master import Master
+from cosim.engine.ssp import Connection, System, read_system, validate_ssd_bytes, write_ssp
 
 
 @pytest.fixture(scope="session")

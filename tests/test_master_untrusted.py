@@ -8,8 +8,8 @@ import zipfile
 import pytest
 from fmus.build_test_fmus import build_all
 
-from cosim.master import Master, MasterError
-from cosim.safe_archive import (
+from cosim.engine.master import Master, MasterError
+from cosim.engine.safe_archive import (
     ArchiveError,
     ArchiveLimits,
     UnsafeXMLError,
@@ -17,7 +17,7 @@ from cosim.safe_archive import (
     parse_xml,
     safe_extract,
 )
-from cosim.ssp import SSPError, System, read_system, write_ssp
+from cosim.engine.ssp import SSPError, System, read_system, write_ssp
 
 
 @pytest.fixture(scope="session")

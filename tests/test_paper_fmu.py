@@ -8,8 +8,8 @@ import json
 import numpy as np
 import pytest
 
-from cosim.experiments import PAPER_RUNS, run_paper_in_process
-from cosim.paper_fmu import load_build_script, paper_parameters, run_paper_through_fmus
+from cosim.study.experiments import PAPER_RUNS, run_paper_in_process
+from cosim.study.paper_fmu import load_build_script, paper_parameters, run_paper_through_fmus
 
 RUNS = tuple(r for r in PAPER_RUNS if r.name in ("IT2-AFSTC", "FSMC-high"))
 NAMES = ["IT2AFSTC", "FSMC", "TwoLinkArm", "Reference"]

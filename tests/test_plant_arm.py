@@ -268,7 +268,7 @@ def test_integrators_replay_each_period_close_to_rk4_at_1e5():
     the rounding floor), and RK4 at 1e-3 s stays within the master benchmark's 1e-9 rad. (Over
     a whole run an open-loop replay cannot stay that close for any integrator: the upright arm
     is unstable.)"""
-    from cosim.inprocess import run_closed_loop
+    from cosim.study.inprocess import run_closed_loop
 
     params = ArmParams(coriolis="paper")
     tr = run_closed_loop("IT2-AFSTC", params, t_end=1.0)

@@ -1,4 +1,4 @@
-"""The in-process closed loop (cosim.inprocess): timing, recording, failures, determinism."""
+"""The in-process closed loop (cosim.study.inprocess): timing, recording, failures, determinism."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import csv
 import numpy as np
 import pytest
 
-from cosim.inprocess import CSV_COLUMNS, Trajectory, run_closed_loop
+from cosim.study.inprocess import CSV_COLUMNS, Trajectory, run_closed_loop
 from fmu_controller.controllers import make_controller, paper_config
 from fmu_plant.arm import ArmParams, ArmSimulator
 from fmu_plant.reference import SinusoidReference

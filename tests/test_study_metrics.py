@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from cosim.metrics import METRIC_KEYS, compute_metrics
+from cosim.study.metrics import METRIC_KEYS, compute_metrics
 
 H = 1e-3
 T = np.arange(20001) * H  # t_k = k h over [0, 20]

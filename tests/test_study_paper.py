@@ -14,9 +14,9 @@ import json
 
 import pytest
 
-from cosim.experiments import PAPER_RUNS, check_paper_claims, run_paper_in_process
-from cosim.metrics import METRIC_KEYS
-from cosim.plots import FIGURES
+from cosim.study.experiments import PAPER_RUNS, check_paper_claims, run_paper_in_process
+from cosim.study.metrics import METRIC_KEYS
+from cosim.study.plots import FIGURES
 
 T_END = 8.0
 SS_START = 3.0
@@ -107,7 +107,7 @@ def test_claims_with_missing_or_failed_runs():
 def test_paper_subcommand(tmp_path, capsys):
     import argparse
 
-    from cosim.experiments import add_paper_parser, add_paper_subcommand
+    from cosim.study.commands import add_paper_parser, add_paper_subcommand
 
     assert add_paper_subcommand is add_paper_parser
     parser = argparse.ArgumentParser()

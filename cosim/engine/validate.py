@@ -4,7 +4,8 @@ fmpy (``fmpy.validation.validate_fmu``, run on the safely extracted FMU) checks 
 variable names, the ModelStructure, start values, causality/variability combinations and units.
 On top, for FMUs this project builds or runs:
 
-* the archive is safe to extract (:mod:`cosim.safe_archive`), modelDescription has no DOCTYPE;
+* the archive is safe to extract (:mod:`cosim.engine.safe_archive`), modelDescription has no
+  DOCTYPE;
 * FMI 2.0 with a co-simulation interface, binary for this platform present;
 * every Real input, output and parameter declares a unit;
 * every output states its ``dependencies`` (the master derives the Gauss-Seidel order and

@@ -96,8 +96,8 @@ def plot_paper_figures(trajs: Mapping[str, Any], out_dir: str | Path,
 
     Parameters
     ----------
-    trajs : mapping of run name -> :class:`cosim.inprocess.Trajectory`
-        Runs named as in :data:`cosim.experiments.PAPER_RUNS`.
+    trajs : mapping of run name -> :class:`cosim.study.inprocess.Trajectory`
+        Runs named as in :data:`cosim.study.experiments.PAPER_RUNS`.
     out_dir : path
         Folder for the PNG files (created).
     dpi : int

@@ -3,7 +3,7 @@
 Builds the FMUs that are missing or stale (their recorded source hash differs from the
 sources'), writes the paper loop as SSP files next to the results, runs the five runs of
 DESIGN.md section 3 under :class:`cosim.master.Master` and writes the same ``metrics.json``,
-CSVs, figures and ``report.md`` as the in-process runner (:mod:`cosim.experiments`), plus
+CSVs, figures and ``report.md`` as the in-process runner (:mod:`cosim.study.experiments`), plus
 ``steps_per_s`` per run.
 """
 
@@ -17,11 +17,11 @@ from typing import Any
 
 import numpy as np
 
+from ..engine.master import Master
+from ..engine.results import sample_aligned
 from .experiments import PAPER_RUNS, PaperRun, write_paper_results
 from .inprocess import Trajectory
-from .master import Master
-from .results import sample_aligned
-from .ssp import write_paper_ssp
+from .paper_ssp import write_paper_ssp
 
 __all__ = ["PAPER_FMU", "load_build_script", "paper_parameters", "run_paper_through_fmus",
            "trajectory_from_result"]
@@ -30,7 +30,7 @@ __all__ = ["PAPER_FMU", "load_build_script", "paper_parameters", "run_paper_thro
 PAPER_FMU = {"IT2-AFSTC": "IT2AFSTC", "FSTC": "FSTC", "FSMC": "FSMC", "FSTC-high": "FSTC",
              "FSMC-high": "FSMC"}
 
-_ROOT = Path(__file__).resolve().parent.parent
+_ROOT = Path(__file__).resolve().parents[2]
 
 
 def load_build_script():
@@ -66,7 +66,8 @@ def paper_parameters(run: PaperRun) -> dict[str, Any]:
 
 def trajectory_from_result(name: str, result, h: float, t_end: float,
                            meta: dict | None = None) -> Trajectory:
-    """A :class:`~cosim.inprocess.Trajectory` (row k: x(t_k), x_d(t_k), u_k) from a master run."""
+    """A :class:`~cosim.study.inprocess.Trajectory` (row k: x(t_k), x_d(t_k), u_k) from a master
+    run."""
     a = sample_aligned(result.data)
 
     def cols(prefix: str, var: str) -> np.ndarray:
@@ -104,7 +105,7 @@ def run_paper_through_fmus(
     out_dir : path
         Output folder (created): metrics.json, CSVs, figures, report.md and the SSP files.
     t_end, ss_start, runs, figures, csv, progress
-        As for :func:`cosim.experiments.run_paper_in_process`.
+        As for :func:`cosim.study.experiments.run_paper_in_process`.
     fmu_dir : path, optional
         Where the FMUs are (default ``<checkout>/dist``); missing or stale ones are built there.
     algorithm : ``"gauss-seidel"`` (controller, plant, reference: no added delay) or
@@ -113,8 +114,8 @@ def run_paper_through_fmus(
     Returns
     -------
     dict
-        As :func:`~cosim.experiments.run_paper_in_process`, plus ``"ssp"`` (run -> SSP path) and
-        ``"rebuilt"`` (the FMUs built by this call).
+        As :func:`~cosim.study.experiments.run_paper_in_process`, plus ``"ssp"`` (run -> SSP path)
+        and ``"rebuilt"`` (the FMUs built by this call).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

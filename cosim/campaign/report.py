@@ -1,7 +1,7 @@
 """Summary report of a campaign: ``report.md`` and figures (matplotlib, Agg).
 
 ``write_report(DIR)`` reads ``DIR/results.csv`` and ``DIR/campaign.json`` (written by
-:func:`cosim.campaign.run_campaign`) and writes into ``DIR``:
+:func:`cosim.campaign.execute.run_campaign`) and writes into ``DIR``:
 
 * ``fig_rms_e_ss.png``: distribution (box plot with the runs as points) of the steady-state
   RMS error per controller (group);
@@ -18,7 +18,7 @@ combination).  Percentiles are taken over the runs that did not fail, a diverged
 as +inf (so a p95 of "inf" means more than 5 % diverged): a controller is not made to look
 better by dropping the runs it lost.
 
-``python -m cosim.campaign_report DIR`` rewrites the report of a finished campaign.
+``python -m cosim.campaign.report DIR`` rewrites the report of a finished campaign.
 """
 
 from __future__ import annotations
@@ -34,9 +34,11 @@ from typing import Any
 
 import numpy as np
 
+from .spec import STATUSES
+from .table import read_table
+
 __all__ = ["robustness_table", "write_report", "format_table", "group_of"]
 
-STATUSES = ("bounded", "unbounded", "diverged", "failed")
 _COLORS = {"bounded": "#2a9d8f", "unbounded": "#e9c46a", "diverged": "#e76f51",
            "failed": "#6c757d"}
 
@@ -219,8 +221,6 @@ def write_report(out_dir: str | os.PathLike) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .campaign import read_table
-
     out = Path(out_dir)
     rows = read_table(out / "results.csv")
     meta = json.loads((out / "campaign.json").read_text())
@@ -324,10 +324,10 @@ def write_report(out_dir: str | os.PathLike) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:  # pragma: no cover - thin CLI
-    """``python -m cosim.campaign_report DIR``."""
+    """``python -m cosim.campaign.report DIR``."""
     args = sys.argv[1:] if argv is None else argv
     if len(args) != 1:
-        print("usage: python -m cosim.campaign_report DIR", file=sys.stderr)
+        print("usage: python -m cosim.campaign.report DIR", file=sys.stderr)
         return 2
     print(write_report(args[0]))
     return 0
