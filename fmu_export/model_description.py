@@ -112,7 +112,6 @@ class Var:
             return float("nan") if self.type == "Real" else value
 
 
-
 def _fmt(value: Any, type_: str) -> str:
     """Render a start/min/max value for the XML (floats with round-trip precision)."""
     if type_ == "Real":
@@ -122,8 +121,6 @@ def _fmt(value: Any, type_: str) -> str:
     if type_ == "Boolean":
         return "true" if value else "false"
     return str(value)
-
-
 
 
 def render_model_description(

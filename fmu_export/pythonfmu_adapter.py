@@ -45,6 +45,7 @@ __all__ = [
     "check_nonnegative",
 ]
 
+
 class FmuFailure(Exception):
     """A problem the slave reports to the host as fmi2Discard (message names variable and value)."""
 

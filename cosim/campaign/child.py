@@ -31,6 +31,8 @@ __all__ = ["THREAD_ENV", "Child", "ChildDied", "child_main", "signal_name"]
 #: One BLAS/OpenMP thread per co-simulation process (the workers are the parallelism).
 THREAD_ENV = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
                                 "NUMEXPR_NUM_THREADS", "VECLIB_MAXIMUM_THREADS")}
+
+
 class ChildDied(Exception):
     def __init__(self, code: int | None, tail: str, timeout: bool = False):
         super().__init__(code)
@@ -130,8 +132,6 @@ class Child:
                 pass
 
 
-
-
 def signal_name(code: int | None) -> str:
     if code is None:
         return "unknown"
@@ -141,8 +141,6 @@ def signal_name(code: int | None) -> str:
         except ValueError:
             return f"signal {-code}"
     return f"exit code {code}"
-
-
 
 
 def child_main() -> None:

@@ -95,15 +95,11 @@ class CampaignPlugin(_PluginBase):
         _stop_child()
 
 
-
-
 def _stop_child() -> None:
     with _CHILD_LOCK:
         c = _CHILD.pop("child", None)
     if c is not None:
         c.close()
-
-
 
 
 def _system_msg(campaign_key: str, system_key: str) -> dict[str, Any]:
@@ -164,10 +160,6 @@ def execute_run(campaign_key: str, system_key: str, run_id: int, params: dict[st
     except Exception:  # pragma: no cover
         row["worker"] = str(os.getpid())
     return row
-
-
-
-
 
 
 def _progress(total: int, initial: int, quiet: bool):

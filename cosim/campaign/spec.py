@@ -49,10 +49,6 @@ class CampaignError(Exception):
     """A campaign that cannot start (bad spec, bad value, missing FMU, changed spec)."""
 
 
-
-
-
-
 @dataclass(frozen=True)
 class RandomVar:
     """One random draw: ``dist`` in {uniform, normal, loguniform} and its arguments."""
