@@ -133,6 +133,7 @@ class Child:
 
 
 def signal_name(code: int | None) -> str:
+    """``"signal SIGSEGV"``, ``"exit code 3"`` or ``"unknown"`` for a child's return code."""
     if code is None:
         return "unknown"
     if code < 0:

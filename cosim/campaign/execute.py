@@ -362,6 +362,8 @@ def _n_workers(client: Any) -> int | None:
 
 
 def make_client(workers: int | None, scheduler: str | None):
+    """A dask client on ``scheduler``, or on a new LocalCluster of ``workers`` single-thread
+    workers; returns ``(client, cluster or None)``."""
     import dask
     from distributed import Client, LocalCluster
 

@@ -118,6 +118,7 @@ class RunSpec:
 
 
 def canonical(obj: Any) -> str:
+    """Canonical JSON of ``obj`` (sorted keys, no spaces): what the spec hash is taken over."""
     return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=str)
 
 
@@ -395,6 +396,7 @@ def _eval_expr(expr: str, names: Mapping[str, Any], label: str) -> float:
 
 
 def is_fmu_name(name: str) -> bool:
+    """Whether a varied name is ``"Component.variable"`` (not auxiliary, not ``controller``)."""
     return "." in name and name != "controller"
 
 

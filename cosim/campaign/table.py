@@ -29,6 +29,7 @@ COMBINED = {"rms_e": "rms", "rms_e_ss": "rms", "max_e_ss": "max", "chattering_ss
 
 
 def table_columns(spec: CampaignSpec, n_joints: int) -> list[str]:
+    """The table's columns: run id, the varied inputs, status, metrics per joint and combined."""
     cols = ["run_id", "controller"] if spec.paper_loop else ["run_id", "system"]
     cols += [v for v in spec.varied if v != "controller"]
     cols += ["status", "t_end", "steps"]
@@ -41,6 +42,7 @@ def table_columns(spec: CampaignSpec, n_joints: int) -> list[str]:
 
 
 def format_cell(v: Any) -> str:
+    """One CSV cell (round-trip floats, ``nan``/``inf``, booleans as ``true``/``false``)."""
     if v is None:
         return ""
     if isinstance(v, bool):
@@ -51,6 +53,7 @@ def format_cell(v: Any) -> str:
 
 
 def flatten_row(run: RunSpec, row: Mapping[str, Any], spec: CampaignSpec) -> dict[str, Any]:
+    """One table row from a run and the worker's row of scalars (metrics flattened per joint)."""
     out: dict[str, Any] = {"run_id": run.run_id}
     if spec.paper_loop:
         out["controller"] = run.system_key
@@ -110,6 +113,7 @@ def read_table(path: str | os.PathLike) -> list[dict[str, Any]]:
 
 
 def write_csv(path: Path, cols: list[str], rows: Iterable[Mapping[str, Any]]) -> None:
+    """Write ``path`` atomically (through a ``.tmp`` file) with the header ``cols``."""
     tmp = path.with_name(path.name + ".tmp")
     with open(tmp, "w", newline="", encoding="utf-8") as f:
         w = csv.writer(f, lineterminator="\n")
@@ -121,6 +125,7 @@ def write_csv(path: Path, cols: list[str], rows: Iterable[Mapping[str, Any]]) ->
 
 def write_binary_table(out: Path, cols: list[str], rows: list[dict[str, Any]],
                         meta: Mapping[str, Any]) -> Path:
+    """Write the table as ``results.parquet`` (with pyarrow) or ``results.npz``; its path."""
     arrays = {}
     for c in cols:
         vals = [r.get(c) for r in rows]
