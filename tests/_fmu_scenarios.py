@@ -163,7 +163,7 @@ def fmpy_loop(fmu_dir: str, ctrl_name: str, n_steps: int, jacobi: bool, params=N
 
 
 def inprocess_rows(ctrl_config: str, n_steps: int):
-    """The same loop in this process by ``cosim.inprocess.run_closed_loop`` (no FMI).
+    """The same loop in this process by ``cosim.study.inprocess.run_closed_loop`` (no FMI).
 
     No fallback: if the in-process runner fails or returns another length, the scenario fails
     (a comparison against a silently substituted reference would prove nothing about it).
@@ -171,7 +171,7 @@ def inprocess_rows(ctrl_config: str, n_steps: int):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     import numpy as np
 
-    from cosim.inprocess import run_closed_loop
+    from cosim.study.inprocess import run_closed_loop
     from fmu_controller.controllers import paper_config
     from fmu_plant.arm import ArmParams
 
@@ -184,7 +184,7 @@ def inprocess_rows(ctrl_config: str, n_steps: int):
             raise ValueError(f"run_closed_loop: {name} has {arr.shape[0]} rows, expected "
                              f"{n_steps}")
         cols.append(arr.reshape(n_steps, -1))
-    return np.hstack(cols).tolist(), "cosim.inprocess.run_closed_loop"
+    return np.hstack(cols).tolist(), "cosim.study.inprocess.run_closed_loop"
 
 
 def max_diff(a, b) -> float:

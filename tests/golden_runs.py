@@ -33,7 +33,7 @@ REGENERATE = ".venv/bin/python tests/golden_runs.py regenerate"
 def compute_paper_metrics() -> dict[str, dict[str, list[float]]]:
     """Run the five paper runs in-process (2 s, window from 1 s); run -> metric -> joints."""
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from cosim.experiments import run_paper_in_process
+    from cosim.study.experiments import run_paper_in_process
 
     with tempfile.TemporaryDirectory(prefix="golden_") as d:
         res = run_paper_in_process(d, t_end=T_END, ss_start=SS_START, figures=False, csv=False)

@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from cosim.metrics import CHATTER_CUTOFF_HZ, chattering_index, compute_metrics, highpass
+from cosim.study.metrics import CHATTER_CUTOFF_HZ, chattering_index, compute_metrics, highpass
 
 H = 1e-3
 N = 10000

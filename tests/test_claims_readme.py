@@ -54,8 +54,8 @@ def study():
     """Metrics of the five runs over 20 s (window from 5 s), and over the 6 s and 8 s horizons
     of the text (window from 3 s; a run of T s is the first T / h rows of the 20 s run: the
     loop is causal)."""
-    from cosim.experiments import PAPER_RUNS, run_paper_trajectories
-    from cosim.metrics import compute_metrics
+    from cosim.study.experiments import PAPER_RUNS, run_paper_trajectories
+    from cosim.study.metrics import compute_metrics
 
     trajs = run_paper_trajectories(t_end=20.0, runs=PAPER_RUNS)
     out = {}
@@ -120,8 +120,8 @@ def test_the_delay_a_jacobi_host_adds(study, tmp_path):
     """README "The delay a Jacobi host adds" (``cosim paper --algorithm jacobi``, 20 s)."""
     from _fmu_support import built_fmus
 
-    from cosim.experiments import PAPER_RUNS
-    from cosim.paper_fmu import run_paper_through_fmus
+    from cosim.study.experiments import PAPER_RUNS
+    from cosim.study.paper_fmu import run_paper_through_fmus
 
     runs = tuple(r for r in PAPER_RUNS if r.name in ("IT2-AFSTC", "FSTC", "FSMC", "FSMC-high"))
     res = run_paper_through_fmus(tmp_path, t_end=20.0, runs=runs, fmu_dir=built_fmus(),

@@ -14,7 +14,7 @@ pytestmark = pytest.mark.fmu
 def test_closed_loop_fmpy_equals_in_process():
     r = run_scenario("closed_loop", "IT2AFSTC", "IT2-AFSTC", "2000")
     assert r["rows"] == 2000 and r["finite"], r
-    assert r["reference"] == "cosim.inprocess.run_closed_loop", r
+    assert r["reference"] == "cosim.study.inprocess.run_closed_loop", r
     assert r["max_diff"] == 0.0, r  # README: the FMUs equal the in-process loop bit for bit
 
 

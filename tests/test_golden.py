@@ -88,9 +88,10 @@ controller = ["IT2AFSTC"]
 def test_campaign_row_equals_compute_metrics_of_the_same_run_and_the_golden(golden, tmp_path):
     from _fmu_support import built_fmus
 
-    from cosim.campaign import read_table, run_campaign
-    from cosim.inprocess import run_closed_loop
-    from cosim.metrics import compute_metrics
+    from cosim.campaign.execute import run_campaign
+    from cosim.campaign.table import read_table
+    from cosim.study.inprocess import run_closed_loop
+    from cosim.study.metrics import compute_metrics
     from fmu_controller.controllers import paper_config
     from fmu_plant.arm import ArmParams
 
