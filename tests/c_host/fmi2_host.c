@@ -4,21 +4,21 @@
  * non-Python tool.
  *
  * Build:  gcc -O2 -std=c99 -I<fmpy>/c-code fmi2_host.c -ldl -o fmi2_host
- * Run:    LD_PRELOAD=<libpython3.x.so> PYTHONHOME=<prefix> PYTHONPATH=<site-packages with numpy> \
+ * Run:    PYTHONPATH=<site-packages with numpy> \
  *         ./fmi2_host <unzipped FMU dir> <modelIdentifier> <guid> <n_steps> <step_size> \
  *                     [vr=value ...] -- [output vr ...]
  *
  * Every "vr=value" pair is set with fmi2SetReal before each step (constant inputs);
  * after the last step the outputs are printed as "vr value" lines (%.17g). Exit code 0
  * if every call returned fmi2OK, 2 if a doStep returned fmi2Discard, 1 otherwise.
+ * The host frees the instance and returns from main: exit-time destructors run as in any
+ * ordinary tool.
  */
-#define _DEFAULT_SOURCE
 #include <dlfcn.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <unistd.h>
 
 #include "fmi2Functions.h"
 
@@ -134,11 +134,5 @@ int main(int argc, char **argv)
     }
     terminate(c);
     free_instance(c);
-    fflush(stdout);
-    fflush(stderr);
-    /* pythonfmu finalises its embedded interpreter from a worker thread started by the FMU
-     * library, triggered by the library's destructor at process exit; that teardown races
-     * with libc's own exit and crashed rarely ("free(): corrupted unsorted chunks") in our
-     * runs. Leave without running the exit-time destructors. */
-    _exit(rc);
+    return rc;
 }
