@@ -17,7 +17,6 @@ from __future__ import annotations
 import argparse
 import concurrent.futures
 import os
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -97,9 +96,11 @@ def clean_env() -> dict[str, str]:
             if not k.startswith("PYTHON") and k != "LD_PRELOAD"}
 
 
-def run_fmpy_once(python: Path, fmu_dir: Path, free: bool, cwd: Path) -> subprocess.CompletedProcess:
+def run_fmpy_once(python: Path, fmu_dir: Path, free: bool,
+                  cwd: Path) -> subprocess.CompletedProcess:
     """One fmpy process on an extracted FMU."""
-    return subprocess.run([str(python), "-c", FMPY_HOST, str(fmu_dir), "free" if free else "keep"],
+    mode = "free" if free else "keep"
+    return subprocess.run([str(python), "-c", FMPY_HOST, str(fmu_dir), mode],
                           capture_output=True, text=True, env=clean_env(), cwd=str(cwd),
                           timeout=120)
 

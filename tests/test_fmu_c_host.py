@@ -1,5 +1,6 @@
-"""The FMUs outside this project's environment: a C host (LD_PRELOAD of libpython) and a fresh
-virtual environment with numpy only (no pythonfmu, no project)."""
+"""The FMUs outside this project's environment: a C host (no LD_PRELOAD: the FMU's export library
+loads libpython itself) and fresh virtual environments with numpy only (no pythonfmu, no
+project) or with nothing at all (the FMU says what is missing)."""
 
 from __future__ import annotations
 
@@ -7,7 +8,6 @@ import os
 import shutil
 import subprocess
 import sys
-import sysconfig
 import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
@@ -20,12 +20,6 @@ C_SRC = Path(__file__).resolve().parent / "c_host" / "fmi2_host.c"
 ARM_IN = ["q[1]", "q[2]", "dq[1]", "dq[2]", "q_ref[1]", "q_ref[2]", "dq_ref[1]", "dq_ref[2]",
           "ddq_ref[1]", "ddq_ref[2]"]
 IN_VALUES = [1.0, 0.3, -0.2, 0.1, 0.8, 0.6, 0.5, -0.4, -0.7, -0.6]
-
-
-def _libpython() -> Path:
-    libdir = Path(sysconfig.get_config_var("LIBDIR"))
-    name = sysconfig.get_config_var("LDLIBRARY")
-    return libdir / name
 
 
 def _extract(name: str, dest: Path) -> tuple[Path, str, dict[str, int]]:
@@ -67,9 +61,9 @@ def _site_packages(venv: Path) -> Path:
 
 def _run_c_host(exe: Path, d: Path, name: str, guid: str, steps: int, ins: list[str],
                 outs: list[int], pythonpath: Path) -> subprocess.CompletedProcess:
-    env = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON")}
-    env.update(LD_PRELOAD=str(_libpython()), PYTHONHOME=sys.base_prefix,
-               PYTHONPATH=str(pythonpath), PYTHONNOUSERSITE="1")
+    env = {k: v for k, v in os.environ.items()
+           if not k.startswith("PYTHON") and k != "LD_PRELOAD"}
+    env.update(PYTHONPATH=str(pythonpath), PYTHONNOUSERSITE="1")
     return subprocess.run([str(exe), str(d), name, guid, str(steps), "0.001", *ins, "--",
                            *map(str, outs)], capture_output=True, text=True, env=env,
                           timeout=300)
@@ -89,13 +83,52 @@ def test_c_host_runs_controller_for_one_second(c_host, clean_venv, tmp_path):
     assert got == ref["outputs"]
 
 
-def test_c_host_without_preload_fails_cleanly(c_host, tmp_path):
-    d, guid, _ = _extract("Reference", tmp_path)
-    env = {k: v for k, v in os.environ.items() if k != "LD_PRELOAD"}
-    proc = subprocess.run([str(c_host), str(d), "Reference", guid, "1", "0.001"],
-                          capture_output=True, text=True, env=env, timeout=60)
-    assert proc.returncode == 1
-    assert "undefined symbol" in proc.stderr
+@pytest.fixture(scope="module")
+def empty_venv(tmp_path_factory) -> Path:
+    """A fresh venv without any package (no numpy)."""
+    d = tmp_path_factory.mktemp("empty_venv") / "venv"
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(d)], check=True)
+    return d
+
+
+NO_NUMPY_HOST = r'''
+import ctypes, json, sys
+from ctypes import CFUNCTYPE, POINTER, Structure, c_char_p, c_int, c_void_p
+d, name, guid = sys.argv[1:4]
+LOGGER = CFUNCTYPE(None, c_void_p, c_char_p, c_int, c_char_p, c_char_p)
+class CB(Structure):
+    _fields_ = [("logger", LOGGER), ("allocateMemory", c_void_p), ("freeMemory", c_void_p),
+                ("stepFinished", c_void_p), ("componentEnvironment", c_void_p)]
+msgs = []
+cb = CB(LOGGER(lambda e, i, s, c, m: msgs.append([s, m.decode()])), None, None, None, None)
+lib = ctypes.CDLL(f"{d}/binaries/linux64/{name}.so")
+lib.fmi2Instantiate.restype = c_void_p
+lib.fmi2Instantiate.argtypes = [c_char_p, c_int, c_char_p, c_char_p, POINTER(CB), c_int, c_int]
+c = lib.fmi2Instantiate(b"nonumpy", 1, guid.encode(), f"file://{d}/resources".encode(),
+                        ctypes.byref(cb), 0, 0)
+bad = lib.fmi2Instantiate(b"baduri", 1, guid.encode(), b"http://example.org/resources",
+                          ctypes.byref(cb), 0, 0)
+print("RESULT " + json.dumps({"null": c is None, "bad_null": bad is None, "messages": msgs}))
+'''
+
+
+def test_missing_numpy_is_reported_by_instantiate(empty_venv, tmp_path):
+    d, guid, _ = _extract("TwoLinkArm", tmp_path)
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON")}
+    proc = subprocess.run([str(empty_venv / "bin" / "python"), "-c", NO_NUMPY_HOST, str(d),
+                           "TwoLinkArm", guid], capture_output=True, text=True, env=env,
+                          cwd=str(tmp_path), timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr  # no crash, no abort at exit
+    import json
+
+    r = json.loads(proc.stdout.split("RESULT ", 1)[1])
+    assert r["null"] and r["bad_null"], r
+    (status, msg), (status2, msg2) = r["messages"]
+    assert status == 3 and status2 == 3, r  # fmi2Error, on the logger
+    assert "No module named 'numpy'" in msg and "needs numpy" in msg, msg
+    assert "Python 3." in msg and "the host process's CPython" in msg, msg  # which interpreter
+    assert "http://example.org/resources" in msg2 and "file:" in msg2, msg2
+    assert "No module named 'numpy'" in proc.stderr  # and on stderr
 
 
 def test_c_host_reports_discard(c_host, clean_venv, tmp_path):
@@ -164,10 +197,7 @@ mods = sorted(m for m in sys.modules if m.startswith(name + "_"))
 print("RESULT " + json.dumps({"statuses": sorted(set(st)), "values": list(vals),
       "has_pythonfmu": has_pythonfmu, "has_project": has_project, "modules": mods,
       "pythonfmu_file": sys.modules["pythonfmu"].__file__, "messages": msgs}))
-sys.stdout.flush()
-# pythonfmu finalises its interpreter state from a library destructor at exit, which in rare
-# runs aborts after the simulation (see the README); leave as the C host does.
-os._exit(0)
+# a normal exit: the FMU's export library leaves the host's interpreter alone
 '''
 
 

@@ -223,17 +223,26 @@ static char *dup_string(const Instance *in, const char *s)
     return d;
 }
 
-/* Report a message on the host's logger (as "%s": a message is never a format) and, when
- * to_stderr, on stderr too. */
+/* Report a message on the host's logger and, when to_stderr, on stderr too. The logger gets
+ * the finished text as its format with every '%' doubled: printf-style hosts print it as is,
+ * and hosts that do not format (fmpy's ctypes loggers ignore the variadic part) still get the
+ * text, never a bare "%s". */
 static void report(fmi2CallbackLogger logger, fmi2ComponentEnvironment env, const char *name,
                    fmi2Status status, const char *category, int to_stderr, const char *fmt, ...)
 {
     char msg[MSG_LEN];
+    char escaped[2 * MSG_LEN];
     va_list ap;
     va_start(ap, fmt);
     vsnprintf(msg, sizeof msg, fmt, ap);
     va_end(ap);
-    if (logger) logger(env, name ? name : "?", status, category, "%s", msg);
+    size_t k = 0;
+    for (const char *p = msg; *p && k + 2 < sizeof escaped; p++) {
+        if (*p == '%') escaped[k++] = '%';
+        escaped[k++] = *p;
+    }
+    escaped[k] = '\0';
+    if (logger) logger(env, name ? name : "?", status, category, escaped);
     if (to_stderr || !logger) {
         fprintf(stderr, "%s [%s]: %s\n", PYSLAVE_CLASS, name ? name : "?", msg);
         fflush(stderr);
