@@ -55,6 +55,16 @@
 
 #include "fmi2Functions.h"
 
+#if defined(__GLIBC__) && defined(__x86_64__)
+/* glibc 2.34 moved dlopen/dlsym/dlerror into libc under new symbol versions; bind to the
+ * original x86_64 versions, which every glibc has (in libdl before 2.34, which any host that
+ * dlopens an FMU has loaded), so a build on a new system does not demand glibc >= 2.34.
+ * Tested here on glibc 2.36 only. */
+__asm__(".symver dlopen,dlopen@GLIBC_2.2.5");
+__asm__(".symver dlsym,dlsym@GLIBC_2.2.5");
+__asm__(".symver dlerror,dlerror@GLIBC_2.2.5");
+#endif
+
 #ifndef PYSLAVE_CLASS
 #error "PYSLAVE_CLASS (the model identifier) must be defined"
 #endif
