@@ -487,7 +487,7 @@ static void drain_log(Instance *in)
         py->DecRef(st);
         py->DecRef(item);
     }
-    if (queue) {
+    if (n > 0) {
         PyObj *clear = py->GetAttrString(queue, "clear");
         PyObj *r = clear ? py->CallObject(clear, NULL) : NULL;
         py->DecRef(r);
