@@ -331,9 +331,10 @@ static int find_interpreter(Instance *in, char *err, size_t n)
     size_t vl = strlen(PYSLAVE_PY_VERSION);
     if (strncmp(version, PYSLAVE_PY_VERSION, vl) != 0 || version[vl] != '.') {
         snprintf(err, n,
-                 "this FMU is built for CPython %s but %s is Python %.40s; run it from a "
+                 "this FMU is built for CPython %s but %s is Python %.*s; run it from a "
                  "Python %s process (with numpy)",
-                 PYSLAVE_PY_VERSION, origin, version, PYSLAVE_PY_VERSION);
+                 PYSLAVE_PY_VERSION, origin, (int)strcspn(version, " "), version,
+                 PYSLAVE_PY_VERSION);
         return -1;
     }
     int started = 0;
