@@ -8,7 +8,9 @@ It creates (or reuses) a clean virtual environment holding only fmpy and numpy (
 no project, no dev extra: the dev extra changes the outcome), builds the five FMUs unless
 ``--fmu-dir`` is given, extracts each once, then runs ``N`` fmpy processes per FMU (half of them
 call ``terminate`` and ``freeInstance`` before exiting, half exit with the instance alive), and
-``M`` runs of the C host ``tests/c_host/fmi2_host.c`` (which returns normally from ``main``).
+``M`` runs of the C host ``tests/c_host/fmi2_host.c`` and ``M`` runs of the multi-FMU C host
+``tests/c_host/fmi2_multi_host.c`` with the paper loop's three FMUs (both return normally from
+``main``).
 A run "aborts" when it dies with SIGABRT (return code -6, or 134 through a shell).
 """
 
@@ -26,6 +28,9 @@ from xml.etree import ElementTree as ET
 
 ROOT = Path(__file__).resolve().parents[1]
 C_SRC = ROOT / "tests" / "c_host" / "fmi2_host.c"
+C_MULTI_SRC = ROOT / "tests" / "c_host" / "fmi2_multi_host.c"
+#: The FMUs of the paper loop, run together by the multi-FMU C host.
+PAPER_LOOP = ("IT2AFSTC", "TwoLinkArm", "Reference")
 FIVE = ("IT2AFSTC", "FSTC", "FSMC", "TwoLinkArm", "Reference")
 ABORT_CODES = (-6, 134)
 
@@ -105,30 +110,44 @@ def run_fmpy_once(python: Path, fmu_dir: Path, free: bool,
                           timeout=120)
 
 
-def compile_c_host(out: Path) -> Path:
-    """Compile tests/c_host/fmi2_host.c against fmpy's FMI 2.0 headers."""
+def compile_c_host(out: Path, src: Path = C_SRC) -> Path:
+    """Compile a C host of tests/c_host against fmpy's FMI 2.0 headers."""
     import fmpy
 
     inc = Path(fmpy.__file__).parent / "c-code"
-    exe = out / "fmi2_host"
+    exe = out / src.stem
     subprocess.run(["gcc", "-O2", "-std=c99", "-Wall", "-Wextra", "-Werror", f"-I{inc}",
-                    str(C_SRC), "-ldl", "-o", str(exe)], check=True, capture_output=True,
+                    str(src), "-ldl", "-o", str(exe)], check=True, capture_output=True,
                    text=True)
     return exe
+
+
+def host_env(pythonpath: Path | None, extra_env: dict[str, str] | None = None) -> dict[str, str]:
+    """The C hosts' environment: no LD_PRELOAD; PYTHONPATH names a site-packages with numpy."""
+    env = clean_env()
+    if pythonpath is not None:
+        env["PYTHONPATH"] = str(pythonpath)
+    env["PYTHONNOUSERSITE"] = "1"
+    env.update(extra_env or {})
+    return env
+
+
+def run_multi_host_once(exe: Path, fmus: list[tuple[Path, str, str]], steps: int,
+                        pythonpath: Path | None,
+                        extra_env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
+    """One run of the multi-FMU C host over ``(folder, model identifier, guid)`` triples."""
+    args = [str(a) for triple in fmus for a in triple]
+    return subprocess.run([str(exe), str(steps), "0.001", *args], capture_output=True,
+                          text=True, env=host_env(pythonpath, extra_env), timeout=300)
 
 
 def run_c_host_once(exe: Path, fmu_dir: Path, name: str, guid: str, steps: int,
                     ins: list[str], outs: list[int], pythonpath: Path | None,
                     extra_env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
     """One C host run (no LD_PRELOAD; PYTHONPATH names a site-packages with numpy)."""
-    env = clean_env()
-    if pythonpath is not None:
-        env["PYTHONPATH"] = str(pythonpath)
-    env["PYTHONNOUSERSITE"] = "1"
-    env.update(extra_env or {})
     return subprocess.run([str(exe), str(fmu_dir), name, guid, str(steps), "0.001", *ins, "--",
-                           *map(str, outs)], capture_output=True, text=True, env=env,
-                          timeout=300)
+                           *map(str, outs)], capture_output=True, text=True,
+                          env=host_env(pythonpath, extra_env), timeout=300)
 
 
 def fmpy_table(python: Path, dirs: dict[str, Path], runs: int, cwd: Path,
@@ -203,11 +222,24 @@ def main(argv: list[str] | None = None) -> int:
                     problems.append(f"C host rc={proc.returncode}: {proc.stdout[-300:]} "
                                     f"{proc.stderr[-600:]}")
             rows.append(("C host (return from main)", args.c_runs, aborts))
+            multi = compile_c_host(tmp, C_MULTI_SRC)
+            loop = []
+            for n in PAPER_LOOP:
+                dn, gn, _ = extract(fmus / f"{n}.fmu", tmp / "m" / n)
+                loop.append((dn, n, gn))
+            aborts = 0
+            for _ in range(args.c_runs):
+                proc = run_multi_host_once(multi, loop, 1000, site_packages(venv), extra)
+                aborts += proc.returncode in ABORT_CODES
+                if proc.returncode != 0:
+                    problems.append(f"multi C host rc={proc.returncode}: {proc.stdout[-300:]} "
+                                    f"{proc.stderr[-600:]}")
+            rows.append(("C host, 3 FMUs (return from main)", args.c_runs, aborts))
         print(f"{'host':40s} {'runs':>5s} {'aborts':>6s}")
         for host, n, a in rows:
             print(f"{host:40s} {n:5d} {a:6d}")
-        tot = sum(r[1] for r in rows[:len(rows) - bool(args.c_runs)])
-        ab = sum(r[2] for r in rows[:len(rows) - bool(args.c_runs)])
+        fm = [r for r in rows if r[0].startswith("fmpy")]
+        tot, ab = sum(r[1] for r in fm), sum(r[2] for r in fm)
         print(f"{'fmpy total':40s} {tot:5d} {ab:6d}")
         for p in problems[:5]:
             print("PROBLEM", p[:900], file=sys.stderr)

@@ -17,13 +17,16 @@ import pytest
 from _exit_hosts import (
     ABORT_CODES,
     ARM_IN,
+    C_MULTI_SRC,
     FIVE,
     IN_VALUES,
+    PAPER_LOOP,
     compile_c_host,
     extract,
     fmpy_table,
     make_clean_venv,
     run_c_host_once,
+    run_multi_host_once,
     site_packages,
 )
 from _fmu_support import built_fmus, run_scenario
@@ -97,6 +100,15 @@ def test_c_host_with_every_fmu_exits_zero(c_host, fmpy_venv, extracted):
                                site_packages(fmpy_venv))
         assert proc.returncode == 0, (name, proc.stdout + proc.stderr)
         assert "STEPS 50" in proc.stdout
+
+
+def test_c_host_with_the_paper_loops_three_fmus_exits_zero(tmp_path, fmpy_venv, extracted):
+    exe = compile_c_host(tmp_path, C_MULTI_SRC)
+    loop = [(extracted[n][0], n, extracted[n][1]) for n in PAPER_LOOP]
+    for _ in range(4):
+        proc = run_multi_host_once(exe, loop, 300, site_packages(fmpy_venv))
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+        assert "STEPS 300" in proc.stdout
 
 
 def test_libcosimpy_process_exits_zero():
