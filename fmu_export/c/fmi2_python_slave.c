@@ -203,6 +203,7 @@ typedef struct {
     PyObj *cls;            /* its class, for fmi2Reset */
     PyObj *kwargs;         /* the constructor's keyword arguments, for fmi2Reset */
     PyObj *strings;        /* the values of the last fmi2GetString (keeps the pointers valid) */
+    PyObj *hot[4];         /* bound methods of HOT_METHODS, looked up once per slave object */
     fmi2Real last_time;    /* end of the last successful doStep */
 } Instance;
 
@@ -272,6 +273,9 @@ static const char *category_of(fmi2Status status)
 
 #define LOG_ERROR(in, ...)                                                                     \
     report((in)->logger, (in)->env, (in)->name, fmi2Error, "logStatusError", 1, __VA_ARGS__)
+
+/* The methods called at every communication step: their bound methods are cached. */
+static const char *const HOT_METHODS[4] = {"do_step", "get_real", "set_real", "_get_log_queue"};
 
 /* ------------------------------------------------------------------ finding the interpreter */
 
@@ -454,11 +458,13 @@ static void report_exception(Instance *in, const char *what)
 
 /* Forward and empty the slave's log queue (pythonfmu LogMsg: status, category, msg). Messages
  * with status ok are forwarded only when debug logging is on. GIL held. */
+static PyObj *slave_method(Instance *in, const char *method);
+
 static void drain_log(Instance *in)
 {
     const PyApi *py = &in->py;
     if (!in->slave) return;
-    PyObj *get = py->GetAttrString(in->slave, "_get_log_queue");
+    PyObj *get = slave_method(in, "_get_log_queue");
     PyObj *queue = get ? py->CallObject(get, NULL) : NULL;
     py->DecRef(get);
     PySsize n = queue ? py->SeqSize(queue) : -1;
@@ -520,18 +526,41 @@ static PyObj *call_slave(Instance *in, const char *fmi, const char *method, PyOb
                          int nargs)
 {
     const PyApi *py = &in->py;
-    char what[160];
-    snprintf(what, sizeof what, "%s (%s.%s)", fmi, PYSLAVE_CLASS, method);
-    if (nargs > 0 && !args) {
-        report_exception(in, what);
-        return NULL;
+    PyObj *r = NULL;
+    if (nargs == 0 || args) {
+        PyObj *m = slave_method(in, method);
+        r = m ? py->CallObject(m, args) : NULL;
+        py->DecRef(m);
+        py->DecRef(args);
     }
-    PyObj *m = py->GetAttrString(in->slave, method);
-    PyObj *r = m ? py->CallObject(m, args) : NULL;
-    py->DecRef(m);
-    py->DecRef(args);
-    if (!r) report_exception(in, what);
+    if (!r) {
+        char what[160];
+        snprintf(what, sizeof what, "%s (%s.%s)", fmi, PYSLAVE_CLASS, method);
+        report_exception(in, what);
+    }
     return r;
+}
+
+/* slave.<method> as a new reference (NULL with an exception pending); the bound methods of
+ * HOT_METHODS are looked up once per slave object. GIL held. */
+static PyObj *slave_method(Instance *in, const char *method)
+{
+    for (int i = 0; i < 4; i++) {
+        if (strcmp(method, HOT_METHODS[i]) != 0) continue;
+        if (!in->hot[i]) in->hot[i] = in->py.GetAttrString(in->slave, method);
+        if (in->hot[i]) in->py.IncRef(in->hot[i]);
+        return in->hot[i];
+    }
+    return in->py.GetAttrString(in->slave, method);
+}
+
+/* Forget the cached bound methods (the slave object changes or goes). GIL held. */
+static void drop_hot_methods(Instance *in)
+{
+    for (int i = 0; i < 4; i++) {
+        in->py.DecRef(in->hot[i]);
+        in->hot[i] = NULL;
+    }
 }
 
 /* ------------------------------------------------------------------ entering and leaving */
@@ -731,6 +760,7 @@ static void release_python(Instance *in)
 {
     if (!in->py.DecRef || !interpreter_alive(in)) return; /* never touch a dead interpreter */
     int g = in->py.GILEnsure();
+    drop_hot_methods(in);
     in->py.DecRef(in->strings);
     in->py.DecRef(in->slave);
     in->py.DecRef(in->kwargs);
@@ -863,6 +893,7 @@ fmi2Status fmi2Reset(fmi2Component c)
         LEAVE(fmi2Error);
     }
     drain_log(in); /* the old object's pending messages */
+    drop_hot_methods(in);
     py->DecRef(in->slave);
     in->slave = fresh;
     in->last_time = 0.0;
