@@ -21,6 +21,7 @@ from _exit_hosts import (
     FIVE,
     IN_VALUES,
     PAPER_LOOP,
+    clean_env,
     compile_c_host,
     extract,
     fmpy_table,
@@ -122,5 +123,5 @@ def test_clean_venv_has_neither_pythonfmu_nor_the_project(fmpy_venv):
     proc = subprocess.run([str(py), "-c", "import importlib.util as u; print("
                            "[m for m in ('pythonfmu', 'fmu_controller', 'pytest', 'numpy', "
                            "'fmpy') if u.find_spec(m)])"], capture_output=True, text=True,
-                          timeout=60, cwd="/")
+                          timeout=60, cwd="/", env=clean_env())
     assert proc.stdout.strip() == "['numpy', 'fmpy']", proc.stdout + proc.stderr
