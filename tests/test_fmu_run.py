@@ -88,5 +88,7 @@ def test_instantiate_free_leak_is_bounded():
     r = run_scenario("leak", "IT2AFSTC", "500")
     print(f"RSS growth over {r['cycles']} instantiate/free cycles: {r['growth_kb']:.0f} kB "
           f"({r['per_cycle_kb']:.1f} kB per cycle)")
-    assert r["per_cycle_kb"] < 64.0, r  # generous: pythonfmu itself leaks ~10 kB per cycle
-    assert r["sys_path_len"] < 50, r  # the adapter drops pythonfmu's repeated sys.path entries
+    # generous: with pythonfmu's own export library RSS grew 8.2 kB per cycle over 500 cycles
+    # (linearly); with the project's 4.5 kB, levelling off (1.4 kB per cycle over 2000)
+    assert r["per_cycle_kb"] < 64.0, r
+    assert r["sys_path_len"] < 50, r  # the resources folder is on sys.path once
