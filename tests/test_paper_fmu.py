@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import importlib
 import json
 
 import numpy as np
 import pytest
 
-from cosim.experiments import PAPER_RUNS, run_paper_in_process
-from cosim.paper_fmu import load_build_script, paper_parameters, run_paper_through_fmus
+from cosim.study.experiments import PAPER_RUNS, run_paper_in_process
+from cosim.study.paper_fmu import load_build_script, paper_parameters, run_paper_through_fmus
 
 RUNS = tuple(r for r in PAPER_RUNS if r.name in ("IT2-AFSTC", "FSMC-high"))
 NAMES = ["IT2AFSTC", "FSMC", "TwoLinkArm", "Reference"]
@@ -25,8 +26,9 @@ def fmu_dir(tmp_path_factory):
 def test_up_to_date_fmus_are_not_rebuilt_and_stale_ones_are(fmu_dir, monkeypatch):
     build = load_build_script()
     assert build.ensure_built(fmu_dir, NAMES) == []
-    real = build.source_hash
-    monkeypatch.setattr(build, "source_hash",
+    impl = importlib.import_module(build.ensure_built.__module__)  # the cache's own module
+    real = impl.source_hash
+    monkeypatch.setattr(impl, "source_hash",
                         lambda name: "0" * 64 if name == "Reference" else real(name))
     assert [p.name for p in build.ensure_built(fmu_dir, NAMES)] == ["Reference.fmu"]
 
