@@ -11,6 +11,9 @@ Modules (flat, one concern each):
 * :mod:`fmu_export.archive` -- the deterministic rewrite of a built archive;
 * :mod:`fmu_export.build` -- ``build_fmu``/``build_all``, the standard FMUs and the build cache
   (``outdated``, ``ensure_built``); ``build_fmus.py`` is its command line;
+* :mod:`fmu_export.python_export_library` and ``fmu_export/c/fmi2_python_slave.c`` -- the
+  FMI 2.0 export library of the pythonfmu FMUs (this project's own, in C, in place of
+  pythonfmu's), compiled per FMU by the build;
 * :mod:`fmu_export.native_variables` and ``fmu_export/c/`` -- the native (C) FMUs' glue.
 
 The FMU slaves themselves stay thin in the model packages (``fmu_controller.fmu_slaves``,

@@ -3,7 +3,8 @@
 pythonfmu writes a timestamped, pretty-printed model description and a zip with the build's
 file times. :func:`rewrite_archive` sets the build's GUID, drops the generation timestamp,
 re-indents the XML and writes the archive with sorted entries, fixed timestamps, fixed
-permissions and ZIP_DEFLATED compression, so the same sources give the same bytes.
+permissions and ZIP_DEFLATED compression, so the same sources give the same bytes. It also puts
+the project's export library in place of pythonfmu's binaries.
 """
 
 from __future__ import annotations
@@ -19,14 +20,22 @@ __all__ = ["ZIP_DATE", "rewrite_archive"]
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 
 
-def rewrite_archive(src: Path, dest: Path, guid: str) -> None:
-    """Deterministic, compressed copy of a pythonfmu archive (GUID set, no timestamp)."""
+def rewrite_archive(src: Path, dest: Path, guid: str,
+                    binaries: dict[str, bytes] | None = None) -> None:
+    """Deterministic, compressed copy of a pythonfmu archive (GUID set, no timestamp).
+
+    With ``binaries`` (archive name -> bytes), every ``binaries/`` entry of ``src`` (pythonfmu's
+    export library) is dropped and these are written instead.
+    """
     entries: dict[str, bytes] = {}
     with zipfile.ZipFile(src) as zin:
         for info in zin.infolist():
             if info.is_dir() or "__pycache__" in info.filename:
                 continue
+            if binaries is not None and info.filename.startswith("binaries/"):
+                continue
             entries[info.filename] = zin.read(info)
+    entries.update(binaries or {})
     md = ET.fromstring(entries["modelDescription.xml"])
     for el in md.iter():  # drop the whitespace of pythonfmu's pretty-printing before re-indenting
         if el.text is not None and not el.text.strip():

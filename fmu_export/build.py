@@ -1,8 +1,9 @@
 """Building the project's pythonfmu FMUs, and the build cache.
 
 Owns the table of standard FMUs (:data:`STANDARD_FMUS`), :func:`build_fmu` (one FMU: bundle,
-pythonfmu's builder, deterministic rewrite), :func:`build_all`, and the cache that rebuilds only
-what changed: :func:`source_hash` (what a fresh build would record), :func:`recorded_source_hash`
+pythonfmu's builder, the project's export library compiled for it in place of pythonfmu's
+binaries, deterministic rewrite), :func:`build_all`, and the cache that rebuilds only what
+changed: :func:`source_hash` (what a fresh build would record), :func:`recorded_source_hash`
 (what a built FMU records), :func:`outdated` and :func:`ensure_built` (rebuild in a child
 process). ``build_fmus.py`` is the command line over this module.
 
@@ -25,6 +26,7 @@ from xml.etree import ElementTree as ET
 
 from .archive import rewrite_archive
 from .bundle import ROOT, script_text, source_digest, stage_bundle, versions
+from .python_export_library import compile_export_library
 
 __all__ = ["STANDARD_FMUS", "build_all", "build_fmu", "ensure_built", "load_toml", "outdated",
            "recorded_source_hash", "source_hash"]
@@ -107,7 +109,7 @@ def build_fmu(name: str, out: str | Path, cls: str | None = None,
     unique = f"{name}_{digest[:12]}"
     guid = "{" + str(uuid.UUID(digest[:32])) + "}"
     build = dict(versions())
-    build.update({"source_sha256": digest, "package": unique, "platforms": "linux64 win64"})
+    build.update({"source_sha256": digest, "package": unique, "platforms": "linux64"})
     if config is not None:
         _validate_generic(config)
 
@@ -133,8 +135,11 @@ def build_fmu(name: str, out: str | Path, cls: str | None = None,
             for mod in [m for m in sys.modules if m == unique or m.startswith(unique + ".")
                         or m == script.stem]:
                 del sys.modules[mod]
+        # this project's export library, not pythonfmu's (issue 15); linux64 only
+        lib = compile_export_library(name, Path(td) / "export_library")
         dest = out / f"{name}.fmu"
-        rewrite_archive(Path(built), dest, guid)
+        rewrite_archive(Path(built), dest, guid,
+                        binaries={f"binaries/linux64/{name}.so": lib.read_bytes()})
     return dest
 
 

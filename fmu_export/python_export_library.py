@@ -21,8 +21,7 @@ import sys
 import sysconfig
 from pathlib import Path
 
-__all__ = ["SOURCE", "compile_export_library", "fmi_headers", "libpython_path",
-           "replace_binaries", "source_bytes"]
+__all__ = ["SOURCE", "compile_export_library", "fmi_headers", "libpython_path"]
 
 #: The C source of the export library.
 SOURCE = Path(__file__).resolve().parent / "c" / "fmi2_python_slave.c"
@@ -108,20 +107,3 @@ def compile_export_library(model_identifier: str, out_dir: str | Path) -> Path:
                            f"{proc.stderr.strip()}")
     return dest
 
-
-def source_bytes() -> bytes:
-    """The C source and this module: what a build's source hash must cover."""
-    return SOURCE.read_bytes() + b"\0" + Path(__file__).read_bytes()
-
-
-def replace_binaries(entries: dict[str, bytes], model_identifier: str,
-                     workdir: str | Path) -> None:
-    """Put the compiled library in an FMU's archive entries in place of pythonfmu's binaries.
-
-    Every ``binaries/`` entry (pythonfmu's linux64 library and its untested win64 DLL) is
-    dropped and ``binaries/linux64/<model_identifier>.so`` compiled into ``workdir`` is added.
-    """
-    for name in [n for n in entries if n.startswith("binaries/")]:
-        del entries[name]
-    lib = compile_export_library(model_identifier, workdir)
-    entries[f"binaries/linux64/{model_identifier}.so"] = lib.read_bytes()

@@ -6,17 +6,19 @@ module holds everything that is about pythonfmu and nothing about the models:
 * the slave's variable table (:class:`~fmu_export.model_description.Var`), registered with
   pythonfmu and rendered by :func:`~fmu_export.model_description.render_model_description`
   (the ``to_xml`` override: a complete ``modelDescription.xml`` with a GUID fixed by the build);
-* error containment (DESIGN.md section 4): a Python exception anywhere in a pythonfmu callback
-  becomes fmi2Fatal and may crash the host afterwards, so setters store without raising, getters
+* error containment (DESIGN.md section 4): a Python exception escaping a callback becomes
+  fmi2Error in the export library (``fmu_export/c/fmi2_python_slave.c``), after which a host
+  stops the simulation, so setters store without raising, getters
   never raise, :meth:`FmiAdapter.do_step` validates and catches everything, logs a message naming
   the variable and the value through the FMI logger *and* on stderr, latches the failure and
   returns False (fmi2Discard) now and at every later step;
 * real FMU state: :meth:`FmiAdapter._get_fmu_state` / :meth:`FmiAdapter._set_fmu_state` save
   and restore every variable and the model's internal state (learned parameters, integrators)
   as a deep, JSON-safe copy (pythonfmu's default keeps a reference to live objects and saves
-  registered variables only); pythonfmu serialises that dict with ``json``.
+  registered variables only); the export library serialises that dict with pythonfmu's
+  ``_fmu_state_to_bytes`` (JSON).
 
-``fmi2Reset`` is handled by pythonfmu itself: it constructs a new Python instance, which is the
+``fmi2Reset`` is handled by the export library: it constructs a new Python instance, which is the
 freshly instantiated state by construction.
 """
 
@@ -72,11 +74,12 @@ def check_nonnegative(name: str, value: float) -> float:
 
 
 def _dedupe_sys_path(resources: str | None) -> None:
-    """Drop the copies of ``resources`` that pythonfmu adds to sys.path at every instantiation.
+    """Drop repeated copies of ``resources`` on sys.path.
 
-    pythonfmu's fmi2Instantiate inserts the resources folder at ``sys.path[0]`` each time, so
-    a host that instantiates an FMU many times grows sys.path (and slows every later import).
-    The first occurrence stays; the FMU's modules are already imported anyway.
+    pythonfmu 0.7.0's own fmi2Instantiate inserted the resources folder at ``sys.path[0]`` each
+    time, so a host that instantiated an FMU many times grew sys.path; the project's export
+    library adds it once, so this only guards a slave run by another export library. The first
+    occurrence stays; the FMU's modules are already imported anyway.
     """
     if not resources:
         return
