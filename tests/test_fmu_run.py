@@ -89,6 +89,6 @@ def test_instantiate_free_leak_is_bounded():
     print(f"RSS growth over {r['cycles']} instantiate/free cycles: {r['growth_kb']:.0f} kB "
           f"({r['per_cycle_kb']:.1f} kB per cycle)")
     # generous: with pythonfmu's own export library RSS grew 8.2 kB per cycle over 500 cycles
-    # (linearly); with the project's 4.5 kB, levelling off (1.4 kB per cycle over 2000)
+    # (linearly); with the project's 4.8 kB, levelling off (1.2 kB per cycle over 2000)
     assert r["per_cycle_kb"] < 64.0, r
     assert r["sys_path_len"] < 50, r  # the resources folder is on sys.path once
