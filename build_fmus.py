@@ -56,7 +56,7 @@ def main(argv: list[str] | None = None) -> int:
             paths = [build_fmu(name, args.out, config=config)]
         else:
             paths = build_all(args.out, args.only)
-    except (ValueError, KeyError, TypeError, OSError) as exc:
+    except (ValueError, KeyError, TypeError, OSError, RuntimeError) as exc:
         print(f"build_fmus.py: error: {exc}", file=sys.stderr)
         return 2
     for p in paths:

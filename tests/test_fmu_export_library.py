@@ -201,3 +201,18 @@ def test_another_python_minor_version_is_refused_with_a_message(tmp_path):
     built = f"{sys.version_info.major}.{sys.version_info.minor}"
     assert status == 3 and f"built for CPython {built}" in msg, msg
     assert "the host process's CPython is Python 3." in msg, msg
+
+
+def test_build_without_gcc_fails_cleanly_and_writes_no_fmu(tmp_path):
+    from _fmu_support import ROOT
+
+    empty = tmp_path / "bin"
+    empty.mkdir()
+    env = dict(os.environ, PATH=str(empty))
+    proc = subprocess.run([sys.executable, str(ROOT / "build_fmus.py"), "--only", "Reference",
+                           "--out", str(tmp_path / "out")], capture_output=True, text=True,
+                          env=env, cwd=str(ROOT), timeout=300)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert proc.stderr.strip() == ("build_fmus.py: error: gcc is needed to compile the FMU's "
+                                   "export library (not on PATH)"), proc.stderr
+    assert not list((tmp_path / "out").glob("*.fmu*"))
