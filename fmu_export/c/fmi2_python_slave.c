@@ -32,6 +32,9 @@
  *   second libpython loaded.
  * - Every FMI call takes the GIL with PyGILState_Ensure and gives it back with
  *   PyGILState_Release, so any host thread may call (one at a time per instance, as FMI says).
+ *   Limitation: starting the interpreter is not guarded by a lock (no lock could span the
+ *   separate FMU libraries of one process), so in a host without Python the first two
+ *   fmi2Instantiate calls must not run at the same moment in two threads.
  *
  * Errors
  * ------
