@@ -1,4 +1,5 @@
-"""The ``cosim`` command line: ``paper``, ``run``, ``validate``, ``plot``, ``sweep``.
+"""The ``cosim`` command line: ``paper``, ``run``, ``validate``, ``plot``, ``sweep``,
+``crosscheck``.
 
 Each subcommand lives in the command module of the room that owns its concern
 (:mod:`cosim.engine.commands`, :mod:`cosim.study.commands`, :mod:`cosim.campaign.commands`) and
@@ -28,6 +29,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     from .campaign.commands import add_sweep_parser
     from .engine.commands import add_plot_parser, add_run_parser, add_validate_parser
+    from .engine.crosscheck import add_crosscheck_parser
     from .study.commands import add_paper_parser
 
     add_paper_parser(sub)
@@ -35,6 +37,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_validate_parser(sub)
     add_plot_parser(sub)
     add_sweep_parser(sub)
+    add_crosscheck_parser(sub)
     return parser
 
 

@@ -54,8 +54,8 @@ def test_fmu_study_equals_the_in_process_study(fmu_dir, tmp_path):
         for key in ("rms_e", "rms_e_ss", "max_e_ss", "iae", "tv_u", "tv_u_per_s_ss", "peak_u",
                     "chattering_ss"):
             np.testing.assert_allclose(a[key], b[key], rtol=0, atol=1e-12)
-    assert (tmp_path / "fmu" / "paper_IT2AFSTC.ssp").is_file()
-    assert (tmp_path / "fmu" / "paper_FSMC.ssp").is_file()
+    for run in RUNS:  # one complete SSP per run
+        assert (tmp_path / "fmu" / f"paper_{run.name}.ssp").is_file()
     a = np.loadtxt(tmp_path / "fmu" / "IT2-AFSTC.csv", delimiter=",", skiprows=1)
     b = np.loadtxt(tmp_path / "inproc" / "IT2-AFSTC.csv", delimiter=",", skiprows=1)
     np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)

@@ -14,11 +14,16 @@ from the integer k, never accumulated.  Per period k:
 
 Per-component step multiples m: the component steps only at k % m == 0, with step m h.
 
-The default Gauss-Seidel order is derived from the modelDescription dependencies: the source
-of a connection steps before its consumer when the connected output depends directly on the
-source's inputs (feedthrough); otherwise (a state or source output) it steps after the
-consumer, which then reads the output at t_k.  A cycle of feedthrough connections is an
-algebraic loop and refuses to start (``allow_algebraic_loops=True`` breaks it at the order).
+The default Gauss-Seidel order is derived from the modelDescription dependencies and
+variabilities: the source of a connection steps before its consumer when the connected output
+is a sampled-data output (``discrete``, declared without feedthrough: a controller's u, valid
+after its step from t_k) or depends on the source's inputs (declared feedthrough, or no
+dependencies declared); otherwise (a state output) it steps after the consumer, which then
+reads the output at t_k. Contradicting wishes are decided in that order of precedence (a
+controller with sampled-data outputs goes before a plant that declares no dependencies).
+:meth:`Master.timing_report` lists the order and every connection that carries a delay.
+A cycle of feedthrough connections is an algebraic loop and refuses to start
+(``allow_algebraic_loops=True`` breaks it at the order).
 
 Recording follows fmpy's convention: row i holds time t_i and the outputs after the step that
 ended at t_i (row 0: after initialisation).  A sampled-data controller's output u_k (computed
@@ -60,8 +65,11 @@ __all__ = [
     "MasterError",
     "RunResult",
     "STATUS_NAMES",
+    "delayed_connections",
     "extract_fmu",
     "load_model_description",
+    "order_edges",
+    "order_from_edges",
 ]
 
 STATUS_NAMES = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
@@ -329,6 +337,98 @@ def _inputs(unit: _Unit) -> set[str]:
     return {v.name for v in unit.md.modelVariables if v.causality == "input"}
 
 
+def _output_kind(unit: _Unit, out_var) -> str:
+    """How an output reaches a consumer: ``"sampled"`` (discrete, declared without
+    feedthrough: computed in doStep from the inputs at t_k, valid after the step),
+    ``"feedthrough"`` (declared dependent on inputs), ``"unknown"`` (no dependencies declared
+    and the component has inputs: FMI reads that as dependent on all), ``"state"`` (no
+    feedthrough: the value at t_k is there before the step)."""
+    deps = _feedthrough(unit, out_var)
+    if deps is None:
+        return "unknown" if _inputs(unit) else "state"
+    if deps:
+        return "feedthrough"
+    return "sampled" if out_var.variability == "discrete" else "state"
+
+
+#: Order-edge ranks: lower wins when two wanted edges contradict each other.
+_EDGE_RANK = {"sampled": 0, "feedthrough": 1, "unknown": 2, "state": 3}
+
+
+def order_edges(conns, units: Mapping[str, _Unit]) -> list[tuple[int, str, str]]:
+    """The "a steps before b" edges each connection wants, as ``(rank, a, b)``.
+
+    A sampled-data output (controller u) wants its source first (else the consumer gets u
+    one period late); a feedthrough output, declared or unknown, wants its source first (no
+    delay); a state output wants its consumer first (the consumer reads x(t_k)). Sampled-data
+    edges rank first: a controller whose outputs are discrete without feedthrough goes before
+    a plant that declares no dependencies.
+    """
+    out = []
+    for c, src, _ in conns:
+        a, b = c.start_element, c.end_element
+        if a == b:
+            continue
+        kind = _output_kind(units[a], src)
+        out.append((_EDGE_RANK[kind], b, a) if kind == "state" else (_EDGE_RANK[kind], a, b))
+    return sorted(set(out))
+
+
+def order_from_edges(names: Sequence[str], edges: Sequence[tuple[int, str, str]]
+                     ) -> tuple[str, ...]:
+    """Topological order of ``names`` keeping, by rank, every edge that closes no cycle;
+    ties in declaration order."""
+    rank = {n: i for i, n in enumerate(names)}
+    kept: dict[str, set[str]] = {n: set() for n in names}
+
+    def reaches(x: str, y: str) -> bool:
+        seen, stack = set(), [x]
+        while stack:
+            n = stack.pop()
+            if n == y:
+                return True
+            if n not in seen:
+                seen.add(n)
+                stack.extend(kept[n])
+        return False
+
+    for _, a, b in edges:
+        if b not in kept[a] and not reaches(b, a):
+            kept[a].add(b)
+    indeg = {n: 0 for n in names}
+    for a in names:
+        for b in kept[a]:
+            indeg[b] += 1
+    ready = sorted((n for n in names if indeg[n] == 0), key=rank.get)
+    order: list[str] = []
+    while ready:
+        n = ready.pop(0)
+        order.append(n)
+        for b in kept[n]:
+            indeg[b] -= 1
+            if indeg[b] == 0:
+                ready.append(b)
+        ready.sort(key=rank.get)
+    return tuple(order)
+
+
+def delayed_connections(conns, units: Mapping[str, _Unit], order: Sequence[str],
+                        algorithm: str) -> list[tuple[Any, str]]:
+    """Connections that carry a one-period delay: a sampled-data or feedthrough output
+    whose consumer steps first (Gauss-Seidel) or any such output under Jacobi. ``(connection,
+    kind)`` with kind ``"sampled"`` or ``"feedthrough"`` (declared or unknown)."""
+    pos = {n: i for i, n in enumerate(order)}
+    out = []
+    for c, src, _ in conns:
+        kind = _output_kind(units[c.start_element], src)
+        if kind == "state":
+            continue
+        late = algorithm == "jacobi" or pos[c.end_element] <= pos[c.start_element]
+        if late:
+            out.append((c, "sampled" if kind == "sampled" else "feedthrough"))
+    return out
+
+
 class Master:
     """Fixed-step co-simulation of an SSP system through fmpy's ``FMU2Slave``.
 
@@ -486,45 +586,37 @@ class Master:
         return loops
 
     def derive_order(self) -> tuple[str, ...]:
-        """Gauss-Seidel order from the dependencies (see the module docstring)."""
-        names = list(self.units)
-        rank = {n: i for i, n in enumerate(names)}
-        hard: set[tuple[str, str]] = set()
-        soft: set[tuple[str, str]] = set()
-        for c, src, _ in self._conns:
-            a, b = c.start_element, c.end_element
-            if a == b:
-                continue
-            deps = _feedthrough(self.units[a], src)
-            ft = bool(_inputs(self.units[a])) if deps is None else bool(deps)
-            if ft:
-                hard.add((a, b))
+        """Gauss-Seidel order from the dependencies and variabilities (module docstring):
+        :func:`order_edges` ranks the wanted "a before b" edges, :func:`order_from_edges`
+        keeps every edge that closes no cycle, by rank, and sorts topologically."""
+        edges = order_edges(self._conns, self.units)
+        return order_from_edges(list(self.units), edges)
+
+    def delayed_connections(self) -> list[tuple[Any, str]]:
+        """Connections whose consumer gets the source's value one period late under this
+        algorithm and order: ``(connection, kind)``, ``kind`` ``"sampled"`` (a discrete output
+        without feedthrough: a sampled-data controller's u) or ``"feedthrough"``."""
+        return delayed_connections(self._conns, self.units, self.order, self.algorithm)
+
+    def timing_report(self) -> list[str]:
+        """Lines describing the order and every delayed connection (``cosim run`` prints
+        them before stepping); a delayed sampled-data output is marked ``warning:``."""
+        lines = [f"order ({self.algorithm}): " + ", ".join(self.order)]
+        delayed = self.delayed_connections()
+        for c, kind in delayed:
+            if kind == "sampled":
+                lines.append(f"warning: {c.start} -> {c.end} carries a one-period delay: the "
+                             f"sampled-data output {c.start} (discrete, no feedthrough) "
+                             f"reaches {c.end_element} late"
+                             + (" (Jacobi)" if self.algorithm == "jacobi" else
+                                f" ({c.end_element} steps before {c.start_element})"))
             else:
-                soft.add((b, a))
-
-        def topo(edges: set[tuple[str, str]]) -> list[str] | None:
-            indeg = {n: 0 for n in names}
-            for _, b in edges:
-                indeg[b] += 1
-            out: list[str] = []
-            ready = sorted((n for n in names if indeg[n] == 0), key=rank.get)
-            while ready:
-                n = ready.pop(0)
-                out.append(n)
-                for a, b in edges:
-                    if a == n:
-                        indeg[b] -= 1
-                        if indeg[b] == 0:
-                            ready.append(b)
-                            ready.sort(key=rank.get)
-            return out if len(out) == len(names) else None
-
-        order = topo(hard | (soft - {(b, a) for a, b in hard}))
-        if order is None:
-            order = topo(hard)
-        if order is None:  # only with allow_algebraic_loops: declaration order
-            order = names
-        return tuple(order)
+                lines.append(f"delay: {c.start} -> {c.end} (one period, "
+                             + ("Jacobi)" if self.algorithm == "jacobi" else
+                                f"{c.end_element} steps before {c.start_element})"))
+        if not delayed:
+            lines.append("delays: none")
+        return lines
 
     # ---------------------------------------------------------------- run
     def _record_list(self, record: Sequence[str] | None) -> list[tuple[str, Any]]:

@@ -46,6 +46,7 @@ __all__ = [
     "read_system",
     "write_ssp",
     "validate_ssd_bytes",
+    "fmu_parameters",
     "NS",
 ]
 
@@ -423,8 +424,7 @@ def _ssv_value(parent: ET.Element, value: Any, vtype: str | None) -> None:
     ET.SubElement(parent, f"{{{NS['ssv']}}}{vtype}", {"value": text})
 
 
-def _fmu_variables(fmu: Path) -> dict[str, tuple[str, str]]:
-    """name -> (type, causality) from an FMU's modelDescription (read safely)."""
+def _model_description_root(fmu: Path) -> ET.Element:
     from .safe_archive import check_archive
 
     infos = check_archive(fmu)
@@ -433,12 +433,58 @@ def _fmu_variables(fmu: Path) -> dict[str, tuple[str, str]]:
         raise SSPError(f"{fmu}: no modelDescription.xml")
     with zipfile.ZipFile(fmu) as zf:
         data = zf.read("modelDescription.xml")
-    root = parse_xml(data, f"{fmu}!modelDescription.xml")
+    return parse_xml(data, f"{fmu}!modelDescription.xml")
+
+
+def _fmu_variables(fmu: Path) -> dict[str, tuple[str, str]]:
+    """name -> (type, causality) from an FMU's modelDescription (read safely)."""
     out = {}
-    for sv in root.iter("ScalarVariable"):
+    for sv in _model_description_root(fmu).iter("ScalarVariable"):
         t = next((c.tag for c in sv if c.tag in _TYPES), "Real")
         out[sv.get("name", "")] = (t, sv.get("causality", "local"))
     return out
+
+
+def fmu_parameters(fmu: str | os.PathLike) -> dict[str, tuple[str, Any]]:
+    """Parameters of an FMU with their start values: name -> (type, start).
+
+    Reads ``modelDescription.xml`` safely; the start is converted to its type (Real: float,
+    Integer: int, Boolean: bool, String: str) and variables without a start are left out.
+    """
+    out: dict[str, tuple[str, Any]] = {}
+    for sv in _model_description_root(Path(fmu)).iter("ScalarVariable"):
+        if sv.get("causality") != "parameter":
+            continue
+        el = next((c for c in sv if c.tag in _TYPES), None)
+        if el is None or el.get("start") is None:
+            continue
+        raw = el.get("start")
+        t = el.tag
+        if t == "Real":
+            value: Any = float(raw)
+        elif t in ("Integer", "Enumeration"):
+            value = int(raw)
+        elif t == "Boolean":
+            value = raw.strip() in ("true", "1")
+        else:
+            value = raw
+        out[sv.get("name", "")] = (t, value)
+    return out
+
+
+def _parameter_set(parent: ET.Element, set_name: str, items: list[tuple[str, Any]],
+                   types: list[str]) -> ET.Element:
+    """Append ``ssd:ParameterBindings`` with one inline parameter set to ``parent``."""
+    d = NS["ssd"]
+    pbs = ET.SubElement(parent, f"{{{d}}}ParameterBindings")
+    pb = ET.SubElement(pbs, f"{{{d}}}ParameterBinding")
+    pv = ET.SubElement(pb, f"{{{d}}}ParameterValues")
+    ps = ET.SubElement(pv, f"{{{NS['ssv']}}}ParameterSet", {"version": "1.0", "name": set_name})
+    plist = ET.SubElement(ps, f"{{{NS['ssv']}}}Parameters")
+    for (pname, value), vtype in zip(items, types, strict=True):
+        pe = ET.SubElement(plist, f"{{{NS['ssv']}}}Parameter", {"name": pname})
+        _ssv_value(pe, value, vtype)
+    return pbs
 
 
 def write_ssp(
@@ -446,15 +492,24 @@ def write_ssp(
     system: System,
     parameter_types: Mapping[str, str] | None = None,
     validate: bool = True,
+    parameter_level: str = "component",
+    parameter_set: str | None = None,
 ) -> Path:
     """Write a system as SSP 1.0: an ``.ssp`` archive, or a folder when ``path`` has no
     ``.ssp`` suffix.
 
     The FMUs are copied to ``resources/<Component>.fmu``; each component declares connectors
     (kind and type from its modelDescription) for the variables used in connections; parameter
-    values are written inline per component (``ssd:ParameterValues``, types from the
-    modelDescription unless ``parameter_types`` says otherwise); ``DefaultExperiment`` carries
-    the start and stop time.
+    values are written inline (``ssd:ParameterValues``, types from the modelDescription unless
+    ``parameter_types`` says otherwise); ``DefaultExperiment`` carries the start and stop time.
+
+    ``parameter_level="component"`` (default) writes one set per component with plain names;
+    ``"system"`` puts all values into one system-level set with component-qualified names
+    (``Arm.coriolis_paper``), which this master reads but libcosim and ecos ignore (measured:
+    libcosimpy 0.0.x and ecospy 0.7.2 ran such a file with the FMUs' defaults). For a file
+    every host applies, write per-component sets that share one name (``parameter_set``):
+    libcosim applies component sets, ecos applies the set of the name it is given to every
+    component, this master and ``fmpy.ssp`` read component sets.
 
     Parameters
     ----------
@@ -466,12 +521,20 @@ def write_ssp(
         ``"Comp.var"`` -> SSP type for parameters, overriding the modelDescription.
     validate : bool
         Validate the written SSD against fmpy's bundled SSP 1.0 schema.
+    parameter_level : {"system", "component"}
+        Where the parameter values go (see above).
+    parameter_set : str, optional
+        Name of the parameter set(s) (default ``<Component>-parameters`` per component,
+        ``<System>-parameters`` at system level); one name for every component's set lets a
+        host that applies one named set to the whole system (ecos) apply all of them.
 
     Returns
     -------
     Path
         The written file or folder.
     """
+    if parameter_level not in ("system", "component"):
+        raise SSPError(f"parameter_level {parameter_level!r}: use 'system' or 'component'")
     for prefix, uri in NS.items():
         if prefix in ("ssc", "ssd", "ssv"):
             ET.register_namespace(prefix, uri)
@@ -502,24 +565,26 @@ def write_ssp(
                 vtype = variables[name][con][0]
                 ce = ET.SubElement(cons, f"{{{d}}}Connector", {"name": con, "kind": kind})
                 ET.SubElement(ce, f"{{{NS['ssc']}}}{vtype}")
-        own = [(k.split(".", 1)[1], v) for k, v in system.parameters.items()
-               if k.split(".", 1)[0] == name]
         for k in system.parameters:
-            if k.split(".", 1)[0] not in system.components:
+            cname, _, var = k.partition(".")
+            if cname not in system.components:
                 raise SSPError(f"parameter {k!r} names no component")
-        if own:
-            pbs = ET.SubElement(comp, f"{{{d}}}ParameterBindings")
-            pb = ET.SubElement(pbs, f"{{{d}}}ParameterBinding")
-            pv = ET.SubElement(pb, f"{{{d}}}ParameterValues")
-            ps = ET.SubElement(pv, f"{{{NS['ssv']}}}ParameterSet",
-                               {"version": "1.0", "name": f"{name}-parameters"})
-            plist = ET.SubElement(ps, f"{{{NS['ssv']}}}Parameters")
-            for var, value in own:
-                if var not in variables[name]:
-                    raise SSPError(f"parameter {name}.{var}: {name} has no variable {var!r}")
-                pe = ET.SubElement(plist, f"{{{NS['ssv']}}}Parameter", {"name": var})
-                vtype = ptypes.get(f"{name}.{var}", variables[name][var][0])
-                _ssv_value(pe, value, vtype)
+            if var not in variables[cname]:
+                raise SSPError(f"parameter {k}: {cname} has no variable {var!r}")
+        if parameter_level == "component":
+            own = [(k.split(".", 1)[1], v) for k, v in system.parameters.items()
+                   if k.split(".", 1)[0] == name]
+            if own:
+                _parameter_set(comp, parameter_set or f"{name}-parameters", own,
+                               [ptypes.get(f"{name}.{var}", variables[name][var][0])
+                                for var, _ in own])
+    if parameter_level == "system" and system.parameters:
+        items = list(system.parameters.items())
+        pbs = _parameter_set(sysel, parameter_set or f"{system.name}-parameters", items,
+                             [ptypes.get(k, variables[k.split(".", 1)[0]][k.split(".", 1)[1]][0])
+                              for k, _ in items])
+        sysel.remove(pbs)
+        sysel.insert(0, pbs)  # the schema puts a system's bindings before its Elements
     if system.connections:
         conns = ET.SubElement(sysel, f"{{{d}}}Connections")
         for c in system.connections:

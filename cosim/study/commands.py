@@ -9,10 +9,11 @@ claims and returns the exit status (1 when a run failed).
 from __future__ import annotations
 
 import argparse
+import sys
 from collections.abc import Callable
 from typing import Any
 
-from .experiments import run_paper_in_process
+from .experiments import run_paper_in_process, study_options
 from .paper_fmu import run_paper_through_fmus
 
 __all__ = ["add_paper_parser", "add_paper_subcommand"]
@@ -27,6 +28,11 @@ def _run_through_fmus(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _cmd_paper(args: argparse.Namespace, fmu_handler: Callable | None) -> int:
+    try:  # every option checked before the first run
+        args.t_end, args.ss_start = study_options(args.t_end, args.ss_start)
+    except ValueError as exc:
+        print(f"cosim paper: {exc}", file=sys.stderr)
+        return 2
     if getattr(args, "in_process", False):
         res = run_paper_in_process(
             args.out, t_end=args.t_end, ss_start=args.ss_start,
@@ -64,8 +70,8 @@ def add_paper_parser(subparsers, fmu_handler: Callable | None = None):
     p.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"), default="gauss-seidel",
                    help="master algorithm for the FMU runs (default gauss-seidel)")
     p.add_argument("--t-end", type=float, default=20.0, help="run length (s), default 20")
-    p.add_argument("--ss-start", type=float, default=5.0,
-                   help="steady-state window start (s), default 5")
+    p.add_argument("--ss-start", type=float, default=None,
+                   help="steady-state window start (s), default min(5, t_end / 4)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true")
 

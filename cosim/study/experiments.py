@@ -22,6 +22,8 @@ __all__ = [
     "PAPER_RUNS",
     "PaperRun",
     "check_paper_claims",
+    "default_ss_start",
+    "study_options",
     "run_paper_in_process",
     "run_paper_trajectories",
     "write_paper_results",
@@ -54,6 +56,37 @@ class PaperRun:
 PAPER_RUNS: tuple[PaperRun, ...] = tuple(
     PaperRun(n) for n in ("IT2-AFSTC", "FSTC", "FSMC", "FSTC-high", "FSMC-high")
 )
+
+
+def default_ss_start(t_end: float) -> float:
+    """The steady-state window's default start: the paper's 5 s, or ``t_end / 4`` when the run
+    is shorter than 20 s (``min(5, t_end / 4)``: a 2 s run measures its steady state over
+    [0.5, 2] s)."""
+    return min(5.0, t_end / 4.0)
+
+
+def study_options(t_end: float, ss_start: float | None,
+                  h: float = 1e-3) -> tuple[float, float]:
+    """Check the study's horizon and steady-state start before any run; ``(t_end, ss_start)``
+    with the default start (:func:`default_ss_start`) filled in.
+
+    Raises
+    ------
+    ValueError
+        ``t_end`` not a positive whole number of periods ``h``, or ``ss_start`` outside
+        ``[0, t_end - 2 h]`` (the window needs two samples), naming the option and its range.
+    """
+    if not (isinstance(t_end, (int, float)) and math.isfinite(t_end) and t_end > 0):
+        raise ValueError(f"--t-end {t_end!r}: must be a finite time > 0 s")
+    n = round(t_end / h)
+    if n < 2 or abs(n * h - t_end) > 1e-9 * max(1.0, t_end):
+        raise ValueError(f"--t-end {t_end!r}: must be a whole number (>= 2) of periods h = {h} s")
+    if ss_start is None:
+        ss_start = default_ss_start(t_end)
+    if not (math.isfinite(ss_start) and 0.0 <= ss_start <= t_end - 2 * h):
+        raise ValueError(f"--ss-start {ss_start!r}: must be in [0, t_end - 2 h] = "
+                         f"[0, {t_end - 2 * h:g}] s for --t-end {t_end:g}")
+    return float(t_end), float(ss_start)
 
 
 def run_paper_trajectories(
@@ -138,7 +171,7 @@ def run_paper_in_process(
     out_dir: str | Path,
     t_end: float = 20.0,
     *,
-    ss_start: float = 5.0,
+    ss_start: float | None = None,
     runs: Sequence[PaperRun] = PAPER_RUNS,
     figures: bool = True,
     csv: bool = True,
@@ -158,7 +191,8 @@ def run_paper_in_process(
         Length of every run (s); the paper: 20.
     ss_start : float
         Start of the steady-state window (s), samples with ``t_k >= ss_start``; the paper
-        analysis uses 5 (must be < ``t_end``).
+        analysis uses 5; default :func:`default_ss_start` (checked by :func:`study_options`
+        before the first run).
     runs : sequence of PaperRun
         Default :data:`PAPER_RUNS`.
     figures, csv : bool
@@ -172,8 +206,7 @@ def run_paper_in_process(
         ``{"metrics": {...}, "claims": [(claim, holds, numbers), ...], "report": Path,
         "metrics_json": Path, "csv": {name: Path}, "figures": [(Path, caption), ...]}``
     """
-    if not ss_start < t_end:
-        raise ValueError(f"ss_start must be < t_end = {t_end} (range [0, t_end)), got {ss_start}")
+    t_end, ss_start = study_options(t_end, ss_start, min(r.h for r in runs))
     trajs = run_paper_trajectories(t_end=t_end, runs=runs, progress=progress)
     return write_paper_results(out_dir, trajs, t_end=t_end, ss_start=ss_start, runs=runs,
                                figures=figures, csv=csv,

@@ -19,12 +19,12 @@ import numpy as np
 
 from ..engine.master import Master
 from ..engine.results import sample_aligned
-from .experiments import PAPER_RUNS, PaperRun, write_paper_results
+from .experiments import PAPER_RUNS, PaperRun, study_options, write_paper_results
 from .inprocess import Trajectory
 from .paper_ssp import write_paper_ssp
 
 __all__ = ["PAPER_FMU", "load_build_script", "paper_parameters", "run_paper_through_fmus",
-           "trajectory_from_result"]
+           "trajectory_from_result", "write_run_ssp"]
 
 #: Run name -> controller FMU (the high-gain runs reuse the baselines with other gains).
 PAPER_FMU = {"IT2-AFSTC": "IT2AFSTC", "FSTC": "FSTC", "FSMC": "FSMC", "FSTC-high": "FSTC",
@@ -47,7 +47,9 @@ def load_build_script():
 
 
 def paper_parameters(run: PaperRun) -> dict[str, Any]:
-    """FMU parameters of one run: the plant's Coriolis form, the start state and the gains."""
+    """FMU parameters of one run: the plant's Coriolis form, integrator and start state, and
+    every parameter of the controller from the run's configuration (gains, adaptation rates,
+    G-hat0, universes), so that an SSP carrying them reproduces the run in any host."""
     cfg = run.controller_config()
     params: dict[str, Any] = {
         "Arm.coriolis_paper": run.coriolis == "paper",
@@ -57,11 +59,37 @@ def paper_parameters(run: PaperRun) -> dict[str, Any]:
     }
     if run.substep is not None:
         params["Arm.substep"] = run.substep
-    gains = {"super_twisting": ("alpha", "beta"), "sign": ("mu",)}.get(cfg.reaching, ())
+    p = cfg.p
+    for i in range(p):
+        params[f"Controller.lambda[{i + 1}]"] = float(cfg.lam[i])
+        params[f"Controller.gamma_f[{i + 1}]"] = float(cfg.gamma_f[i])
+        for j in range(cfg.k):
+            params[f"Controller.gamma_g[{i + 1},{j + 1}]"] = float(cfg.gamma_g[i][j])
+            params[f"Controller.G_hat0[{i + 1},{j + 1}]"] = float(cfg.g_hat0[i][j])
+    gains = {"fuzzy_super_twisting": ("gamma_a", "gamma_b"), "super_twisting": ("alpha", "beta"),
+             "sign": ("mu",)}.get(cfg.reaching, ())
     for field in gains:
         for i, v in enumerate(getattr(cfg, field)):
             params[f"Controller.{field}[{i + 1}]"] = float(v)
+    params["Controller.q_range"] = float(cfg.state_radius[0])
+    params["Controller.dq_range"] = float(cfg.state_radius[p])
+    params["Controller.s_range"] = float(cfg.s_radius[0])
     return params
+
+
+def write_run_ssp(out_dir: str | Path, run: PaperRun, fmu_dir: str | Path,
+                  t_end: float = 20.0) -> Path:
+    """Write ``<out_dir>/paper_<run>.ssp``: the run's loop with every parameter of the run
+    (:func:`paper_parameters` over the FMUs' start values) in per-component sets all named
+    ``run`` (libcosim and ecos apply them; see :func:`write_paper_ssp`), so that ``cosim run``
+    on it (Gauss-Seidel) is the run, and a Jacobi host (libcosim, ecos) is ``cosim paper
+    --algorithm jacobi``."""
+    fmus = Path(fmu_dir)
+    ssp = Path(out_dir) / f"paper_{run.name}.ssp"
+    write_paper_ssp(ssp, fmus / f"{PAPER_FMU[run.name]}.fmu", fmus / "TwoLinkArm.fmu",
+                    fmus / "Reference.fmu", parameters=paper_parameters(run), stop_time=t_end,
+                    name=f"Paper_{run.name.replace('-', '_')}")
+    return ssp
 
 
 def trajectory_from_result(name: str, result, h: float, t_end: float,
@@ -90,7 +118,7 @@ def run_paper_through_fmus(
     out_dir: str | Path,
     t_end: float = 20.0,
     *,
-    ss_start: float = 5.0,
+    ss_start: float | None = None,
     runs: Sequence[PaperRun] = PAPER_RUNS,
     fmu_dir: str | Path | None = None,
     algorithm: str = "gauss-seidel",
@@ -117,6 +145,7 @@ def run_paper_through_fmus(
         As :func:`~cosim.study.experiments.run_paper_in_process`, plus ``"ssp"`` (run -> SSP path)
         and ``"rebuilt"`` (the FMUs built by this call).
     """
+    t_end, ss_start = study_options(t_end, ss_start, min(r.h for r in runs))
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     fmus = Path(fmu_dir) if fmu_dir is not None else _ROOT / "dist"
@@ -129,16 +158,13 @@ def run_paper_through_fmus(
     steps_per_s: dict[str, float] = {}
     for run in runs:
         fmu = PAPER_FMU[run.name]
-        ssp = out / f"paper_{fmu}.ssp"
-        if ssp not in ssp_files.values():
-            write_paper_ssp(ssp, fmus / f"{fmu}.fmu", fmus / "TwoLinkArm.fmu",
-                            fmus / "Reference.fmu", stop_time=t_end)
+        ssp = write_run_ssp(out, run, fmus, t_end)
         ssp_files[run.name] = ssp
         if progress is not None:
             progress(f"running {run.name} through {fmu}.fmu ({t_end:g} s, {algorithm})")
         t0 = time.perf_counter()
         result = Master(ssp, step=run.h, algorithm=algorithm).run(
-            stop_time=t_end, params=paper_parameters(run), quiet=progress is None)
+            stop_time=t_end, quiet=progress is None)
         wall = time.perf_counter() - t0
         tr = trajectory_from_result(run.name, result, run.h, t_end,
                                     {"coriolis": run.coriolis, "integrator": run.integrator,

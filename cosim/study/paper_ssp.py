@@ -12,7 +12,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from ..engine.ssp import Connection, System, write_ssp
+from ..engine.ssp import Connection, System, fmu_parameters, write_ssp
 
 __all__ = ["paper_connections", "write_paper_ssp"]
 
@@ -41,6 +41,8 @@ def write_paper_ssp(
     parameters: Mapping[str, Any] | None = None,
     stop_time: float | None = 20.0,
     name: str = "PaperLoop",
+    complete: bool = True,
+    parameter_set: str = "run",
 ) -> Path:
     """Write the paper's closed loop as SSP 1.0 (components Controller, Arm, Reference).
 
@@ -56,18 +58,32 @@ def write_paper_ssp(
         ``DefaultExperiment`` stop time (20 s, the paper's run).
     name : str
         System name.
+    complete : bool
+        Also write every other parameter of the three FMUs at its start value, so the file
+        states the whole run.
+    parameter_set : str
+        The one name of every component's parameter set: libcosim applies component sets,
+        ecos applies the set of one name to the whole system (``init(parameter_set="run")``),
+        so a single shared name makes every host apply every value.
 
     Returns
     -------
     Path
     """
+    components = {"Controller": Path(controller_fmu), "Arm": Path(arm_fmu),
+                  "Reference": Path(reference_fmu)}
+    values: dict[str, Any] = {}
+    if complete:
+        for comp, fmu in components.items():
+            for var, (_, start) in fmu_parameters(fmu).items():
+                values[f"{comp}.{var}"] = start
+    values.update(parameters or {})
     system = System(
         name=name,
-        components={"Controller": Path(controller_fmu), "Arm": Path(arm_fmu),
-                    "Reference": Path(reference_fmu)},
+        components=components,
         connections=paper_connections(),
-        parameters=dict(parameters or {}),
+        parameters=values,
         start_time=0.0,
         stop_time=stop_time,
     )
-    return write_ssp(path, system)
+    return write_ssp(path, system, parameter_level="component", parameter_set=parameter_set)
