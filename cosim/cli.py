@@ -1,5 +1,5 @@
 """The ``cosim`` command line: ``paper``, ``run``, ``validate``, ``plot``, ``sweep``,
-``crosscheck``.
+``crosscheck``, ``fmi-cross-check``.
 
 Each subcommand lives in the command module of the room that owns its concern
 (:mod:`cosim.engine.commands`, :mod:`cosim.study.commands`, :mod:`cosim.campaign.commands`) and
@@ -31,6 +31,7 @@ def build_parser() -> argparse.ArgumentParser:
     from .engine.commands import add_plot_parser, add_run_parser, add_validate_parser
     from .engine.crosscheck import add_crosscheck_parser
     from .study.commands import add_paper_parser
+    from .study.fmi_cross_check import add_fmi_cross_check_parser
 
     add_paper_parser(sub)
     add_run_parser(sub)
@@ -38,6 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_plot_parser(sub)
     add_sweep_parser(sub)
     add_crosscheck_parser(sub)
+    add_fmi_cross_check_parser(sub)
     return parser
 
 
