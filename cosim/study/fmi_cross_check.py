@@ -6,14 +6,14 @@ expects of an exporting tool, in its layout
 inputs, where the FMU has inputs), ``<Name>_ref.csv`` (the reference outputs), ``<Name>_ref.opt``
 (StartTime, StopTime, StepSize, RelTol) and ``README.md``.
 
-Where the signals come from: the inputs are those each FMU receives in the paper's loop of
-the FMUs with their default parameters (IT2-AFSTC's loop for the arm; each controller's own
-loop; Gauss-Seidel under :class:`cosim.engine.master.Master`), sampled at the communication
-points t_k = k h, so that ``<Name>_in.csv`` row k holds what the FMU reads at t_k. The
-reference is the FMU run alone by fmpy's ``simulate_fmu`` with those inputs (step = output interval = h, in a child process),
-which is what an importing tool of the cross-check does; the tests check that it equals the
-closed loop's signals exactly. :func:`fmpy.cross_check.validate_vendor_repo.validate_repo`
-accepts the folder (tested).
+Where the signals come from: the inputs are those each FMU receives in the paper's loop of the
+FMUs with their default parameters (IT2-AFSTC's loop for the arm; each controller's own loop;
+Gauss-Seidel under :class:`cosim.engine.master.Master`), sampled at the communication points
+t_k = k h, so that ``<Name>_in.csv`` row k holds what the FMU reads at t_k. The reference is
+the FMU run alone by fmpy's ``simulate_fmu`` with those inputs (step = output interval = h, in
+a child process), which is what an importing tool of the cross-check does; the tests check that
+it equals the closed loop's signals exactly.
+:func:`fmpy.cross_check.validate_vendor_repo.validate_repo` accepts the folder (tested).
 """
 
 from __future__ import annotations
