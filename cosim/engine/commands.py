@@ -92,6 +92,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         order = [o for o in args.order.split(",") if o.strip()] if args.order else None
         master = Master(system, step=args.step, algorithm=args.algorithm, order=order,
                         multiples=multiples, allow_algebraic_loops=args.allow_loops)
+        for line in master.timing_report():  # the order and every delay, before stepping
+            if line.startswith("warning:"):
+                print(f"cosim run: {line}", file=sys.stderr)
+            elif not args.quiet:
+                print(f"cosim run: {line}")
         res = master.run(stop_time=args.stop_time, params=params, record=args.record,
                          decimate=args.decimate, quiet=args.quiet)
     except (MasterError, SSPError, ArchiveError, UnsafeXMLError, ValueError, OSError) as e:

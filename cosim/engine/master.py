@@ -414,14 +414,15 @@ def order_from_edges(names: Sequence[str], edges: Sequence[tuple[int, str, str]]
 
 def delayed_connections(conns, units: Mapping[str, _Unit], order: Sequence[str],
                         algorithm: str) -> list[tuple[Any, str]]:
-    """Connections that carry a one-period delay: a sampled-data or feedthrough output
-    whose consumer steps first (Gauss-Seidel) or any such output under Jacobi. ``(connection,
-    kind)`` with kind ``"sampled"`` or ``"feedthrough"`` (declared or unknown)."""
+    """Connections that carry a one-period delay: a sampled-data or declared-feedthrough
+    output whose consumer steps first (Gauss-Seidel) or any such output under Jacobi.
+    ``(connection, kind)`` with kind ``"sampled"`` or ``"feedthrough"``. An output without
+    declared dependencies is read at t_k as a state (its sample), not counted as a delay."""
     pos = {n: i for i, n in enumerate(order)}
     out = []
     for c, src, _ in conns:
         kind = _output_kind(units[c.start_element], src)
-        if kind == "state":
+        if kind in ("state", "unknown"):  # read at t_k: the sample, not a delay
             continue
         late = algorithm == "jacobi" or pos[c.end_element] <= pos[c.start_element]
         if late:

@@ -2,7 +2,9 @@
 
 * pythonfmu FMUs (sources next to this file): ``CosimTestRamp`` (y = t), ``CosimTestFeedthrough``
   (y = gain u, sampled), ``CosimTestDahlquist`` (x' = -k x, forward Euler), ``CosimTestStair``
-  (Integer counter), ``CosimTestFaulty`` (discard / NaN / exception from t_fail on).
+  (Integer counter), ``CosimTestFaulty`` (discard / NaN / exception from t_fail on),
+  ``CosimTestSampler`` (y_k = gain u(t_k), discrete, no feedthrough), ``CosimTestUserPlant``
+  (third-order linear plant, plain pythonfmu: no dependencies declared).
 * A compiled C FMU ``cosim_c_dahlquist`` (x' = u - k x, forward Euler; discards from t_fail),
   built with gcc against the FMI 2.0 headers fmpy bundles.
 
@@ -24,6 +26,8 @@ PY_FMUS = {
     "Dahlquist": "cosim_test_dahlquist.py",
     "Stair": "cosim_test_stair.py",
     "Faulty": "cosim_test_faulty.py",
+    "Sampler": "cosim_test_sampler.py",
+    "UserPlant": "cosim_test_user_plant.py",
 }
 _BUILT: dict[str, dict[str, Path]] = {}
 
