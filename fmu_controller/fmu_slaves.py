@@ -161,6 +161,7 @@ class ControllerSlave(FmiAdapter):
         self.cfg0 = self._base_config()
         self.iface = self._interface(self.cfg0)
         self.ctrl = None
+        self._period_warned = False
         if self.fmu_config is not None:
             extra = json.loads(self.fmu_config).get("fmu", {})
             if extra.get("description"):
@@ -223,6 +224,11 @@ class ControllerSlave(FmiAdapter):
                        description="number of fuzzy inputs clipped at their universe "
                                    "in the last step"))
         # parameters
+        out.append(Var("sample_period", "Real", "parameter", float(self.fmu_experiment[2]),
+                       unit="s", min=0.0,
+                       description="control period the controller is designed for (s, > 0); "
+                                   "the law runs at the host's communication step, and a "
+                                   "warning is logged once when that step differs"))
         for i in range(p):
             out.append(Var(f"lambda[{i + 1}]", "Real", "parameter", float(cfg.lam[i]),
                            unit="1/s", min=0.0,
@@ -349,7 +355,24 @@ class ControllerSlave(FmiAdapter):
             raise FmuFailure(f"parameters rejected by the controller: {exc}") from exc
 
     def _initialize(self) -> None:
+        period = self.v["sample_period"]
+        if not (math.isfinite(period) and period > 0.0):
+            raise FmuFailure(f"parameter sample_period = {period!r} is out of range: must be "
+                             "finite and > 0")
+        self._period_warned = False
         self.ctrl = self._make_controller()
+
+    def _check_period(self, h: float) -> None:
+        """Warn once (logger and stderr) when the host's step is not ``sample_period``."""
+        period = self.v["sample_period"]
+        if self._period_warned or abs(h - period) <= 1e-6 * period:
+            return
+        self._period_warned = True
+        text = (f"{type(self).__name__} instance '{self.instance_name}': the communication "
+                f"step {h!r} s differs from sample_period = {period!r} s; the control law "
+                f"runs at the communication step (with fmpy's simulate_fmu pass "
+                f"output_interval={period!r})")
+        self.warn(text)
 
     def _step(self, t: float, h: float) -> None:
         v = self.v
@@ -360,6 +383,7 @@ class ControllerSlave(FmiAdapter):
                 if not math.isfinite(v[name]):
                     raise FmuFailure(f"input {name} = {v[name]!r} is not finite")
         ctrl = self.ctrl
+        self._check_period(h)
         try:
             u = ctrl.step_values(self.grid_time(t, h), xs, rs)
         except ValueError as exc:

@@ -161,16 +161,23 @@ class FmiAdapter(Fmi2Slave):
         """Build the model from ``self.v`` parameters; raise FmuFailure on a bad value."""
         raise NotImplementedError
 
+    #: How far (in steps h0) a time may be from its rounded grid point and still count as it:
+    #: a host clock accumulated in floats (``t += h``, as ecos keeps it) drifts by about
+    #: ``n^2 eps h`` after n steps, under 1e-3 h for two million steps; further off, the host
+    #: has left the grid (a step changed to a non-multiple) and its time is used as given.
+    GRID_SLACK: ClassVar[float] = 1e-3
+
     def _grid_index(self, t: float, h: float) -> int | None:
-        """``k`` when ``t`` is within ``1e-9 h0`` of the grid point ``t0 + k h0``, else None;
-        ``h0`` is the host's first step size."""
+        """``k = round((t - t0) / h0)``, the whole number of host steps ``t`` stands for
+        (``h0`` the host's first step size), or None when ``t`` is more than
+        ``GRID_SLACK h0`` away from ``t0 + k h0``."""
         if t == self._grid_last[0]:  # the end of the last step asked for
             return self._grid_last[1]
         if self._grid_step is None:
             self._grid_step = h
         g = self._grid_step
         k = round((t - self.start_time) / g)
-        k = k if k >= 0 and abs(t - (self.start_time + k * g)) <= 1e-9 * g else None
+        k = k if k >= 0 and abs(t - (self.start_time + k * g)) <= self.GRID_SLACK * g else None
         self._grid_last = (t, k)
         return k
 
@@ -179,9 +186,11 @@ class FmiAdapter(Fmi2Slave):
 
         DESIGN.md: ``t_k = t0 + k h`` is computed, never accumulated. Hosts differ in how they
         compute it (libcosim counts nanoseconds, so its times and step sizes can be an ulp off
-        ``k h``): a ``t`` within ``1e-9 h0`` of a point of the grid of the host's first step
-        size ``h0`` is taken as that point, so the models see the same times under every master
-        and under the in-process loop. Off the grid (a host that changed its step to a
+        ``k h``; ecos and fmpy-style loops accumulate ``t += h`` in floats, which drifts by
+        more than 1e-9 h after a few seconds): ``t`` is rounded to a whole number of the
+        host's first step ``h0``, ``k = round((t - t0) / h0)``, and taken as ``t0 + k h0``, so
+        the models see the same times under every master and under the in-process loop. Off
+        the grid (more than ``GRID_SLACK h0`` away: a host that changed its step to a
         non-multiple) ``t`` is used as given.
         """
         k = self._grid_index(t, h)
@@ -360,6 +369,18 @@ class FmiAdapter(Fmi2Slave):
             self.failed = text
         try:
             self.log(text, Fmi2Status.discard)
+        except Exception:  # noqa: BLE001
+            pass
+        try:
+            print(text, file=sys.stderr, flush=True)
+        except Exception:  # noqa: BLE001
+            pass
+
+    def warn(self, text: str) -> None:
+        """Log ``text`` with status warning through the FMI logger and on stderr (visible
+        with logging off); never raises."""
+        try:
+            self.log(text, Fmi2Status.warning)
         except Exception:  # noqa: BLE001
             pass
         try:

@@ -128,19 +128,23 @@ def ctrl_inputs(k: int) -> list[float]:
 
 
 # ----------------------------------------------------------------------------- closed loops
-def fmpy_loop(fmu_dir: str, ctrl_name: str, n_steps: int, jacobi: bool, params=None):
+def fmpy_loop(fmu_dir: str, ctrl_name: str, n_steps: int, jacobi: bool, params=None,
+              accumulate: bool = False, ctrl_params=None):
     """Paper loop under plain fmpy; rows k hold x(t_k), x_d(t_k), u_k (Gauss-Seidel) or the
-    values exchanged at t_k (Jacobi: the plant gets u_(k-1))."""
+    values exchanged at t_k (Jacobi: the plant gets u_(k-1)). ``accumulate``: the host's clock
+    is ``t += H`` in floats (as ecos keeps it) instead of ``k * H``."""
     c = Host(fmu_dir, ctrl_name, "Controller", logging=False)
     p = Host(fmu_dir, "TwoLinkArm", "Arm", logging=False)
     r = Host(fmu_dir, "Reference", "Reference", logging=False)
-    c.init()
+    c.init(ctrl_params)
     p.init({"coriolis_paper": True, **(params or {})})
     r.init()
     rows = []
     u_prev = c.get_reals(U)
+    t_acc = 0.0
     for k in range(n_steps):
-        t = k * H
+        t = t_acc if accumulate else k * H
+        t_acc += H
         x = p.get_reals(ARM_X)
         xd = r.get_reals(ARM_REF)
         if jacobi:
@@ -570,7 +574,28 @@ def sc_const(fmu_dir: str, name: str, n: str, *pairs: str) -> None:
     result(status=st, outputs=h.fmu.getReal(outs))
 
 
-SCENARIOS.update(generic=sc_generic, const=sc_const)
+def sc_float_clock(fmu_dir: str, ctrl_name: str = "IT2AFSTC", n: str = "20000") -> None:
+    """The paper loop with the host clock accumulated in floats vs computed as k h."""
+    acc = fmpy_loop(fmu_dir, ctrl_name, int(n), jacobi=False, accumulate=True)
+    ref = fmpy_loop(fmu_dir, ctrl_name, int(n), jacobi=False)
+    t, drift = 0.0, 0.0
+    for k in range(int(n)):
+        drift = max(drift, abs(t - k * H))
+        t += H
+    result(max_diff=max_diff(acc, ref), clock_drift_over_h=drift / H, rows=len(acc))
+
+
+def sc_sample_period(fmu_dir: str, ctrl_name: str, h: str, period: str = "") -> None:
+    """A controller stepped at h (with sample_period = period when given): its warnings."""
+    c = Host(fmu_dir, ctrl_name, "Controller", logging=True)
+    c.init({"sample_period": float(period)} if period else None)
+    for k in range(5):
+        st = c.step(k * float(h), float(h))
+    result(status=st, warnings=[m for s, _, m in c.messages if s == 1])
+
+
+SCENARIOS.update(generic=sc_generic, const=sc_const, float_clock=sc_float_clock,
+                 sample_period=sc_sample_period)
 
 
 if __name__ == "__main__":
