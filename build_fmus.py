@@ -5,6 +5,7 @@ Usage::
     python build_fmus.py [--out DIR]     # IT2AFSTC, FSTC, FSMC, TwoLinkArm, Reference
     python build_fmus.py --only TwoLinkArm Reference     # a subset
     python build_fmus.py --config FILE.toml --name NAME  # controller for another system
+                                                         # and its NAMEReference.fmu
 
 Each FMU ships the project code it needs under a package name no other FMU uses
 (``resources/<Name>_<hash>/fmu_export`` and ``.../fmu_controller`` or ``.../fmu_plant``;
@@ -26,6 +27,7 @@ import sys
 from fmu_export.build import (
     STANDARD_FMUS,
     build_all,
+    build_config_fmus,
     build_fmu,
     ensure_built,
     load_toml,
@@ -34,8 +36,8 @@ from fmu_export.build import (
     source_hash,
 )
 
-__all__ = ["STANDARD_FMUS", "build_all", "build_fmu", "ensure_built", "load_toml", "main",
-           "outdated", "recorded_source_hash", "source_hash"]
+__all__ = ["STANDARD_FMUS", "build_all", "build_config_fmus", "build_fmu", "ensure_built",
+           "load_toml", "main", "outdated", "recorded_source_hash", "source_hash"]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -46,6 +48,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="build only these standard FMUs")
     ap.add_argument("--config", help="TOML file of a controller for another system of the class")
     ap.add_argument("--name", help="FMU name for --config (default: [fmu] name in the TOML)")
+    ap.add_argument("--no-reference", action="store_true",
+                    help="with --config: build the controller only (not NAMEReference.fmu)")
     args = ap.parse_args(argv)
     try:
         if args.config:
@@ -53,7 +57,7 @@ def main(argv: list[str] | None = None) -> int:
             name = args.name or config.get("fmu", {}).get("name")
             if not name:
                 ap.error("--config needs --name (or [fmu] name = ... in the TOML)")
-            paths = [build_fmu(name, args.out, config=config)]
+            paths = build_config_fmus(name, args.out, config, reference=not args.no_reference)
         else:
             paths = build_all(args.out, args.only)
     except (ValueError, KeyError, TypeError, OSError) as exc:

@@ -44,8 +44,10 @@ class ControllerConfig:
     g_hat0 : the initial G-hat (every rule of g_ij starts at g_hat0[i][j], so G-hat(x) = g_hat0).
     f_inputs, g_inputs : state indices feeding the F-hat and G-hat rule bases (default: the whole
         state for F-hat, the positions x for G-hat).
-    state_radius : universe radius of each state component (inputs clipped to [-r, r]).
+    state_radius : universe radius of each state component (inputs clipped to [c - r, c + r]).
     s_radius : universe radius of each s_i for the gain systems.
+    state_centre, s_centre : universe centres c (None = 0: the paper's [-r, r]); a TOML may
+        give ``state_universe = [[lo, hi], ...]`` / ``s_universe`` instead of centre and radius.
     n_sets, mf, fou, t1_width : the fuzzy partitions (see :mod:`fmu_controller.membership`).
     type_reduction : method of :func:`~fmu_controller.type_reduction.type_reduce`.
     leakage : sigma-modification towards the initial estimate,
@@ -77,6 +79,8 @@ class ControllerConfig:
     g_inputs: tuple | None = None
     state_radius: tuple = (_HALF_PI, _HALF_PI, _HALF_PI, _HALF_PI)
     s_radius: tuple = (1.0, 1.0)
+    state_centre: tuple | None = None
+    s_centre: tuple | None = None
     n_sets: int = 3
     mf: str = "gauss_std"
     fou: tuple = (0.3, 0.5)
@@ -126,13 +130,49 @@ def _to_tuples(v):
     return v
 
 
+def _universes(d: dict) -> dict:
+    """``state_universe`` / ``s_universe`` (``[[lo, hi], ...]``) -> centre and radius fields."""
+    d = dict(d)
+    for key, centre, radius in (("state_universe", "state_centre", "state_radius"),
+                                ("s_universe", "s_centre", "s_radius")):
+        if key not in d:
+            continue
+        if centre in d or radius in d:
+            raise ValueError(f"{key}: give either {key} or {centre}/{radius}, not both")
+        u = d.pop(key)
+        ok = isinstance(u, list | tuple) and len(u) > 0 and all(
+            isinstance(b, list | tuple) and len(b) == 2
+            and all(isinstance(x, int | float) and math.isfinite(x) for x in b) and b[0] < b[1]
+            for b in u)
+        if not ok:
+            raise ValueError(f"{key}: expected a list of [lo, hi] pairs with lo < hi, got {u!r}")
+        d[centre] = [(lo + hi) / 2 for lo, hi in u]
+        d[radius] = [(hi - lo) / 2 for lo, hi in u]
+    return d
+
+
 def config_from_dict(d: dict) -> ControllerConfig:
-    """Build a config from a plain dict (e.g. a TOML table); unknown keys raise ValueError."""
+    """Build a config from a plain dict (e.g. a TOML table); unknown keys raise ValueError.
+
+    ``k`` defaults to ``p`` when ``p`` is given without it (square systems); the universes
+    may be given as ``state_universe`` / ``s_universe`` lists of ``[lo, hi]``.
+    """
     names = {f.name for f in dataclasses.fields(ControllerConfig)}
-    unknown = sorted(set(d) - names)
+    extra = {"state_universe", "s_universe"}
+    unknown = sorted(set(d) - names - extra)
     if unknown:
-        raise ValueError(f"controller config: unknown field(s) {unknown}; allowed: {sorted(names)}")
-    return ControllerConfig(**{k: _to_tuples(v) for k, v in d.items()})
+        raise ValueError(f"controller config: unknown field(s) {unknown}; allowed: "
+                         f"{sorted(names | extra)}")
+    d = _universes(d)
+    k_default = "k" not in d and "p" in d
+    if k_default:
+        d["k"] = d["p"]
+    try:
+        return ControllerConfig(**{k: _to_tuples(v) for k, v in d.items()})
+    except ValueError as exc:
+        if k_default:
+            raise ValueError(f"{exc} (k was not given: it defaults to p = {d['p']})") from None
+        raise
 
 
 def paper_config(name: str = "IT2-AFSTC") -> ControllerConfig:
@@ -221,6 +261,10 @@ def _validate(c: ControllerConfig) -> None:
     matrix("g_hat0", False)
     vector("state_radius", c.n * c.p, True)
     vector("s_radius", c.p, True)
+    if c.state_centre is not None:
+        vector("state_centre", c.n * c.p, False)
+    if c.s_centre is not None:
+        vector("s_centre", c.p, False)
     if not (isinstance(c.fou, tuple) and len(c.fou) == 2 and 0 < c.fou[0] <= c.fou[1]):
         fail("fou", "(lower, upper) with 0 < lower <= upper")
     if not c.t1_width > 0:

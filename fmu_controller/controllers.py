@@ -118,6 +118,13 @@ class Controller:
                                            np.ravel(np.asarray(c.gamma_g, float)),
                                            self.reaching.gamma])
         self._inv_s_radius = [1.0 / r for r in c.s_radius]
+        # universe centres: the bank sees x - c and (s - c_s) / r_s (None: zero-centred, the
+        # paper's universes, evaluated without the subtraction)
+        xc = [float(v) for v in c.state_centre] if c.state_centre is not None else []
+        sc = [float(v) for v in c.s_centre] if c.s_centre is not None else []
+        self._centres = None
+        if any(xc) or any(sc):
+            self._centres = (xc or [0.0] * (n * p), sc or [0.0] * p)
         w = sliding_surface_weights(c.lam, n)
         # s_i = sum_m w[m][i] e^(m)_i, delta_i = sum_{m>=1} w[m-1][i] e^(m)_i (eqs 7, 8), as
         # (weight, index into the flattened error) pairs per output
@@ -313,7 +320,12 @@ class Controller:
         dz = cfg.dead_zone
         s_adapt = s if dz == 0 else [0.0 if abs(si) < dz else si for si in s]
 
-        v = np.array(x + [si * ri for si, ri in zip(s, self._inv_s_radius)])
+        if self._centres is None:
+            v = np.array(x + [si * ri for si, ri in zip(s, self._inv_s_radius)])
+        else:
+            xc, sc = self._centres
+            v = np.array([xi - ci for xi, ci in zip(x, xc)]
+                         + [(si - ci) * ri for si, ci, ri in zip(s, sc, self._inv_s_radius)])
         y_arr, xi, clipped = self.bank.evaluate(v, theta)
         y = y_arr.tolist()
         pk = p * k

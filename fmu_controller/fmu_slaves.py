@@ -271,7 +271,29 @@ class ControllerSlave(FmiAdapter):
                 out.append(Var(f"s_range[{i + 1}]", "Real", "parameter",
                                float(cfg.s_radius[i]), unit=iface.state_units[(n - 1) * p + i],
                                min=0.0, description=f"radius of the universe of s_{i + 1} (> 0)"))
+        xc = cfg.state_centre or (0.0,) * (n * p)
+        sc = cfg.s_centre or (0.0,) * p
+        for idx, name in enumerate(self._centre_names()[0]):
+            out.append(Var(name, "Real", "parameter", float(xc[idx]),
+                           unit=iface.state_units[idx],
+                           description=f"centre c of the universe [c - r, c + r] of "
+                                       f"{iface.state[idx]} (0: the paper's [-r, r])"))
+        for i, name in enumerate(self._centre_names()[1]):
+            out.append(Var(name, "Real", "parameter", float(sc[i]),
+                           unit=iface.state_units[(n - 1) * p + i],
+                           description=f"centre of the universe of s_{i + 1} (0: [-r, r])"))
         return out
+
+    def _centre_names(self) -> tuple[list[str], list[str]]:
+        """FMI names of the universe centres: ``q_centre[i]``, ``dq_centre[i]`` (arm) or
+        ``state_centre[i]`` (generic), and ``s_centre[i]``."""
+        n, p = self.cfg0.n, self.cfg0.p
+        if self.iface.ranges == "arm":
+            xs = [f"q_centre[{i + 1}]" for i in range(p)] + [f"dq_centre[{i + 1}]"
+                                                              for i in range(p)]
+        else:
+            xs = [f"state_centre[{i + 1}]" for i in range(n * p)]
+        return xs, [f"s_centre[{i + 1}]" for i in range(p)]
 
     def to_xml(self, model_options: dict[str, str] | None = None):  # noqa: D102
         extra = self._units()
@@ -342,6 +364,11 @@ class ControllerSlave(FmiAdapter):
             changes["state_radius"] = tuple(radius(f"state_range[{i + 1}]")
                                             for i in range(n * p))
             changes["s_radius"] = tuple(radius(f"s_range[{i + 1}]") for i in range(p))
+        xs, ss = self._centre_names()
+        xc = tuple(check_finite(f"parameter {nm}", v[nm]) for nm in xs)
+        sc = tuple(check_finite(f"parameter {nm}", v[nm]) for nm in ss)
+        changes["state_centre"] = xc if any(xc) else None
+        changes["s_centre"] = sc if any(sc) else None
         try:
             return dataclasses.replace(cfg, **changes)
         except (ValueError, TypeError) as exc:

@@ -26,8 +26,8 @@ from xml.etree import ElementTree as ET
 from .archive import rewrite_archive
 from .bundle import ROOT, script_text, source_digest, stage_bundle, versions
 
-__all__ = ["STANDARD_FMUS", "build_all", "build_fmu", "ensure_built", "load_toml", "outdated",
-           "recorded_source_hash", "source_hash"]
+__all__ = ["STANDARD_FMUS", "build_all", "build_config_fmus", "build_fmu", "ensure_built",
+           "load_toml", "outdated", "recorded_source_hash", "source_hash"]
 
 #: The export code every pythonfmu FMU ships (not the native glue).
 _EXPORT = "fmu_export:__init__.py,model_description.py,pythonfmu_adapter.py"
@@ -136,6 +136,19 @@ def build_fmu(name: str, out: str | Path, cls: str | None = None,
         dest = out / f"{name}.fmu"
         rewrite_archive(Path(built), dest, guid)
     return dest
+
+
+def build_config_fmus(name: str, out: str | Path, config: dict[str, Any],
+                      reference: bool = True) -> list[Path]:
+    """The FMUs of a TOML configuration: the controller ``<name>.fmu`` and (``reference``)
+    the matching reference ``<name>Reference.fmu`` (p channels, derivatives up to n, FMI
+    names of the controller's reference inputs; ``GenericReference``)."""
+    paths = [build_fmu(name, out, config=config)]
+    if reference:
+        paths.append(build_fmu(f"{name}Reference", out, cls="GenericReference",
+                               packages=STANDARD_FMUS["Reference"][1],
+                               module="fmu_plant.fmu_slaves", config=config))
+    return paths
 
 
 def source_hash(name: str) -> str:

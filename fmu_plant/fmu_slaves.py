@@ -14,8 +14,9 @@ parameters whenever the host reads them.
 
 from __future__ import annotations
 
+import json
 import math
-from typing import Any
+from typing import Any, ClassVar
 
 if __package__ and "." in __package__:  # bundled inside an FMU as <unique>.fmu_plant
     from ..fmu_export.pythonfmu_adapter import FmiAdapter, FmuFailure, Var, check_finite
@@ -23,9 +24,9 @@ else:  # pragma: no cover - used when the project is installed
     from fmu_export.pythonfmu_adapter import FmiAdapter, FmuFailure, Var, check_finite
 
 from .arm import INTEGRATORS, ArmParams, ArmSimulator
-from .reference import SinusoidReference
+from .reference import SignalReference, SinusoidReference
 
-__all__ = ["Reference", "TwoLinkArm"]
+__all__ = ["GenericReference", "Reference", "TwoLinkArm", "reference_names"]
 
 _X_NAMES = ("q[1]", "q[2]", "dq[1]", "dq[2]")
 _X0_NAMES = ("q0[1]", "q0[2]", "dq0[1]", "dq0[2]")
@@ -257,3 +258,116 @@ class Reference(FmiAdapter):
             self.ref = self._make_ref()
         except FmuFailure:
             self.ref = None
+
+
+_SIGNAL_PARAMS = (("amplitude", "sines", "amplitude of sinusoid"),
+                  ("omega", "sines", "angular frequency (rad/s) of sinusoid"),
+                  ("phase", "sines", "phase (rad) of sinusoid"),
+                  ("step_height", "steps", "height of smoothed step"),
+                  ("step_time", "steps", "time (s) of smoothed step"),
+                  ("step_rise", "steps", "rise time constant tau (s, > 0) of smoothed step"))
+
+
+def reference_names(config: dict[str, Any]) -> tuple[list[str], list[str | None], int, int]:
+    """FMI names and units of a generic controller's reference inputs, from its parsed TOML:
+    ``[fmu.variables] reference`` or the defaults ``x_ref[i]``, ``dx_ref[i]``, ...,
+    ``d...dx_ref[i]`` (one ``d`` per derivative order, as the controller names them); and
+    ``(p, n)``."""
+    ctrl = dict(config.get("controller", {}))
+    n, p = int(ctrl.get("n", 2)), int(ctrl.get("p", 2))
+    var = dict(config.get("fmu", {}).get("variables", {}))
+    names = list(var.get("reference") or ["d" * o + f"x_ref[{i + 1}]" for o in range(n + 1)
+                                          for i in range(p)])
+    units = list(var.get("reference_units") or [None] * len(names))
+    if len(names) != (n + 1) * p or len(units) != len(names):
+        raise ValueError(f"[fmu.variables] reference needs (n+1)*p = {(n + 1) * p} names "
+                         f"(and as many units), got {len(names)}")
+    return names, units, p, n
+
+
+class GenericReference(FmiAdapter):
+    """Reference of p channels and derivatives up to n matching a TOML controller (the
+    ``fmu_config`` JSON set by the build): sinusoids with an offset, sums of them and smoothed
+    steps (:class:`fmu_plant.reference.SignalReference`), values from the TOML's
+    ``[reference]`` table as parameter start values. ``doStep(t, h)`` publishes x_d(t + h)."""
+
+    fmu_config: ClassVar[str | None] = None
+    fmu_description = ("Reference trajectory x_d and its derivatives up to the system order "
+                       "(sinusoids with offset, sums of them, smoothed steps)")
+
+    def _config(self) -> tuple[dict[str, Any], SignalReference]:
+        cfg = json.loads(self.fmu_config or "{}")
+        names, units, p, n = reference_names(cfg)
+        ref = dict(cfg.get("reference", {}))
+        unknown = sorted(set(ref) - {"offset"} - {a for a, _, _ in _SIGNAL_PARAMS})
+        if unknown:
+            raise ValueError(f"[reference]: unknown key(s) {unknown}")
+        return cfg, SignalReference(p, n, **ref)
+
+    def _variables(self) -> list[Var]:
+        _, sig = self._config()
+        names, units, p, n = reference_names(json.loads(self.fmu_config or "{}"))
+        base_unit = units[0] if units else None
+        outs = []
+        for idx, name in enumerate(names):
+            order, ch = divmod(idx, p)
+            outs.append(Var(name, "Real", "output", initial="calculated", unit=units[idx],
+                            description=f"reference x_d^({order}), channel {ch + 1}"))
+        params = [Var(f"offset[{i + 1}]", "Real", "parameter", sig.offset[i], unit=base_unit,
+                      description=f"offset of channel {i + 1}") for i in range(p)]
+        counts = {"sines": sig.sines, "steps": sig.steps}
+        for attr, count, desc in _SIGNAL_PARAMS:
+            for i in range(p):
+                for m in range(counts[count]):
+                    params.append(Var(f"{attr}[{i + 1},{m + 1}]", "Real", "parameter",
+                                      getattr(sig, attr)[i][m],
+                                      description=f"{desc} {m + 1}, channel {i + 1}"))
+        return outs + params
+
+    def __init__(self, **kwargs: Any) -> None:
+        self.sig: SignalReference | None = None
+        cfg, sig = self._config()
+        self._p, self._n, self._shape = sig.p, sig.n, (sig.sines, sig.steps)
+        self._ref_names = reference_names(cfg)[0]
+        super().__init__(**kwargs)
+        self._safe_initial_outputs()
+
+    def _make(self) -> SignalReference:
+        v, p = self.v, self._p
+        ns, nq = self._shape
+
+        def tab(attr: str, cols: int) -> list[list[float]]:
+            return [[check_finite(f"parameter {attr}[{i + 1},{m + 1}]",
+                                  v[f"{attr}[{i + 1},{m + 1}]"]) for m in range(cols)]
+                    for i in range(p)]
+
+        try:
+            return SignalReference(
+                p, self._n,
+                offset=[check_finite(f"parameter offset[{i + 1}]", v[f"offset[{i + 1}]"])
+                        for i in range(p)],
+                amplitude=tab("amplitude", ns), omega=tab("omega", ns), phase=tab("phase", ns),
+                step_height=tab("step_height", nq), step_time=tab("step_time", nq),
+                step_rise=tab("step_rise", nq))
+        except ValueError as exc:
+            raise FmuFailure(f"parameters rejected: {exc}") from exc
+
+    def _publish(self, t: float) -> None:
+        for name, x in zip(self._ref_names, self.sig.values(t)):
+            self.v[name] = x
+
+    def _initial_outputs(self) -> None:
+        self.sig = self._make()
+        self._publish(self.start_time)
+
+    def _initialize(self) -> None:
+        self._initial_outputs()
+
+    def _step(self, t: float, h: float) -> None:
+        self._publish(self.grid_time(t + h, h))
+
+    def _restore_model_state(self, state: Any) -> None:
+        try:
+            self.sig = self._make()
+        except FmuFailure:
+            self.sig = None

@@ -10,7 +10,7 @@ import numpy as np
 
 from .arm import finite_float
 
-__all__ = ["SinusoidReference"]
+__all__ = ["SignalReference", "SinusoidReference", "smooth_step_polynomials"]
 
 
 def _channel_values(name: str, value: Any, p: int | None) -> tuple[float, ...]:
@@ -94,3 +94,109 @@ class SinusoidReference:
     def __repr__(self) -> str:
         d = self.to_dict()
         return "SinusoidReference(" + ", ".join(f"{k}={v}" for k, v in d.items()) + ")"
+
+
+def smooth_step_polynomials(n: int) -> list[list[float]]:
+    """Coefficients (ascending powers of T) of P_m, m = 0..n, with
+    ``d^m/dz^m tanh(z) = P_m(tanh z)``: P_0 = T, P_(m+1) = P_m'(T) (1 - T^2)."""
+    polys = [[0.0, 1.0]]
+    for _ in range(n):
+        c = polys[-1]
+        d = [i * c[i] for i in range(1, len(c))]  # P'
+        nxt = [0.0] * (len(d) + 2)
+        for i, v in enumerate(d):
+            nxt[i] += v
+            nxt[i + 2] -= v
+        polys.append(nxt)
+    return polys
+
+
+class SignalReference:
+    """A reference of p channels with derivatives up to order n, for any system of the class.
+
+    Channel i: ``x_d,i(t) = offset_i + sum_m amplitude_im sin(omega_im t + phase_im)
+    + sum_q height_iq (1 + tanh((t - time_iq) / rise_iq)) / 2`` (sinusoids with an offset,
+    sums of them, smoothed steps). :meth:`values` returns ``[x_d, x_d', ..., x_d^(n)]``
+    stacked in blocks of p (the ``ref`` input of a controller of order n), derivatives in
+    closed form (the tanh step's through :func:`smooth_step_polynomials`).
+
+    Parameters
+    ----------
+    p, n : int
+        Channels (>= 1) and highest derivative (>= 0).
+    offset : sequence of float (p,)
+    amplitude, omega, phase : p x S nested sequences (S sinusoids per channel, may be 0)
+    step_height, step_time, step_rise : p x Q nested sequences (Q steps; rise > 0)
+    """
+
+    def __init__(self, p: int, n: int, offset=None, amplitude=None, omega=None, phase=None,
+                 step_height=None, step_time=None, step_rise=None) -> None:
+        if not (isinstance(p, int) and p >= 1 and isinstance(n, int) and n >= 0):
+            raise ValueError(f"p, n: expected integers p >= 1, n >= 0, got {p!r}, {n!r}")
+        self.p, self.n = p, n
+        self.offset = _channel_values("offset", offset if offset is not None else [0.0] * p, p)
+
+        def table(name, value, default_cols, fill):
+            if value is None:
+                value = [[fill] * default_cols for _ in range(p)]
+            try:
+                rows = [tuple(float(x) for x in row) for row in value]
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"{name}: expected {p} lists of finite reals, got {value!r}"
+                                 ) from exc
+            if len(rows) != p:
+                raise ValueError(f"{name}: expected {p} rows (one per channel), got {len(rows)}")
+            if not all(math.isfinite(x) for r in rows for x in r):
+                raise ValueError(f"{name}: values must be finite, got {value!r}")
+            return tuple(rows)
+
+        self.amplitude = table("amplitude", amplitude, 1, 1.0)
+        ns = len(self.amplitude[0])
+        self.omega = table("omega", omega, ns, 1.0)
+        self.phase = table("phase", phase, ns, 0.0)
+        self.step_height = table("step_height", step_height, 0, 0.0)
+        nq = len(self.step_height[0])
+        self.step_time = table("step_time", step_time, nq, 0.0)
+        self.step_rise = table("step_rise", step_rise, nq, 1.0)
+        for name, tab, cols in (("amplitude", self.amplitude, ns), ("omega", self.omega, ns),
+                                ("phase", self.phase, ns),
+                                ("step_height", self.step_height, nq),
+                                ("step_time", self.step_time, nq),
+                                ("step_rise", self.step_rise, nq)):
+            if any(len(r) != cols for r in tab):
+                raise ValueError(f"{name}: expected {cols} values per channel")
+        if any(r <= 0 for row in self.step_rise for r in row):
+            raise ValueError(f"step_rise: expected values > 0, got {self.step_rise!r}")
+        self.sines, self.steps = ns, nq
+        self._polys = smooth_step_polynomials(n)
+
+    def values(self, t: float) -> list[float]:
+        """``[x_d, x_d', ..., x_d^(n)]`` at ``t``, blocks of p, as a list of floats."""
+        tt = finite_float("t", t)
+        p, n = self.p, self.n
+        out = [0.0] * ((n + 1) * p)
+        for i in range(p):
+            out[i] = self.offset[i]
+            for a, w, ph in zip(self.amplitude[i], self.omega[i], self.phase[i]):
+                arg = w * tt + ph
+                sn, cs = math.sin(arg), math.cos(arg)
+                cyc = (sn, cs, -sn, -cs)
+                wm = 1.0
+                for m in range(n + 1):
+                    out[m * p + i] += a * wm * cyc[m % 4]
+                    wm *= w
+            for hgt, ts, tau in zip(self.step_height[i], self.step_time[i], self.step_rise[i]):
+                tn = math.tanh((tt - ts) / tau)
+                scale = hgt / 2.0
+                for m in range(n + 1):
+                    c = self._polys[m]
+                    val = 0.0
+                    for coef in reversed(c):  # Horner
+                        val = val * tn + coef
+                    out[m * p + i] += scale * ((1.0 + val) if m == 0 else val)
+                    scale /= tau
+        return out
+
+    def evaluate(self, t: float) -> np.ndarray:
+        """:meth:`values` as an array, shape ``((n + 1) p,)``."""
+        return np.array(self.values(t))

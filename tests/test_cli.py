@@ -25,9 +25,9 @@ def test_errors_are_one_line_unless_debug(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "cosim", "paper", "--in-process", "--t-end",
                            "1", "--ss-start", "2", "--out", str(tmp_path)],
                           capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 1
-    assert proc.stderr.strip().count("\n") == 0 and "ss_start" in proc.stderr
+    assert proc.returncode == 2  # a bad option, checked before the first run
+    assert proc.stderr.strip().count("\n") == 0 and "--ss-start" in proc.stderr
     assert "Traceback" not in proc.stderr
-    with pytest.raises(ValueError, match="ss_start"):
+    with pytest.raises(ValueError, match="ss-start"):
         main(["--debug", "paper", "--in-process", "--t-end", "1", "--ss-start", "2", "--out",
               str(tmp_path)])

@@ -31,7 +31,9 @@ def _cmd_paper(args: argparse.Namespace, fmu_handler: Callable | None) -> int:
     try:  # every option checked before the first run
         args.t_end, args.ss_start = study_options(args.t_end, args.ss_start)
     except ValueError as exc:
-        print(f"cosim paper: {exc}", file=sys.stderr)
+        if getattr(args, "debug", False):
+            raise
+        print(f"cosim paper: error: {exc}", file=sys.stderr)
         return 2
     if getattr(args, "in_process", False):
         res = run_paper_in_process(
