@@ -149,3 +149,12 @@ def test_third_order_system_end_to_end(third_order):
                           [ref.values(k * h)[3] for k in range(len(d))])
     e = np.abs(d["Controller.e[1]"])
     assert e.max() < 0.1  # tracks the step of 0.1 at t = 1 s and the sinusoid, bounded
+
+
+def test_validate_warns_about_missing_units_and_passes(third_order, capsys):
+    from cosim.cli import main
+
+    ctrl_fmu, ref_fmu, _ = third_order  # the TOML gives no units (optional)
+    assert main(["validate", str(ctrl_fmu), str(ref_fmu)]) == 0
+    out = capsys.readouterr().out
+    assert "OK (" in out and "warning: x[1]: Real input without a unit" in out

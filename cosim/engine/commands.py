@@ -127,7 +127,8 @@ def add_validate_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
-    """Handler of ``cosim validate``: exit 1 when any FMU has a problem."""
+    """Handler of ``cosim validate``: exit 1 when any FMU has a problem (warnings, e.g. a
+    variable without a unit, are printed but do not fail)."""
     from .validate import format_problems, validate_fmu
 
     bad = 0
@@ -137,7 +138,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
         except Exception as e:  # pragma: no cover - defensive
             return _fail(args, e, 2)
         print(format_problems(f, problems))
-        bad += bool(problems)
+        bad += any(p.severity != "warning" for p in problems)
     return 1 if bad else 0
 
 

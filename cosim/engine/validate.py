@@ -7,7 +7,9 @@ On top, for FMUs this project builds or runs:
 * the archive is safe to extract (:mod:`cosim.engine.safe_archive`), modelDescription has no
   DOCTYPE;
 * FMI 2.0 with a co-simulation interface, binary for this platform present;
-* every Real input, output and parameter declares a unit;
+* every Real input, output and parameter declares a unit -- a **warning**, not a problem:
+  units are optional in FMI and in this project's build (a TOML controller without
+  ``state_units`` is valid), so ``cosim validate`` reports them and still passes;
 * every output states its ``dependencies`` (the master derives the Gauss-Seidel order and
   detects algebraic loops from them; absent means "depends on every input");
 * Integer and Boolean variables are discrete (or fixed/tunable/constant parameters);
@@ -25,13 +27,16 @@ __all__ = ["Problem", "validate_fmu", "format_problems"]
 
 @dataclass(frozen=True)
 class Problem:
-    """One finding: ``source`` is ``"fmpy"`` or ``"cosim"``."""
+    """One finding: ``source`` is ``"fmpy"`` or ``"cosim"``; ``severity`` ``"error"`` (the
+    FMU fails validation) or ``"warning"`` (reported only)."""
 
     source: str
     message: str
+    severity: str = "error"
 
     def __str__(self) -> str:
-        return f"[{self.source}] {self.message}"
+        tag = "warning: " if self.severity == "warning" else ""
+        return f"[{self.source}] {tag}{self.message}"
 
 
 def validate_fmu(path: str | os.PathLike) -> list[Problem]:
@@ -78,7 +83,8 @@ def validate_fmu(path: str | os.PathLike) -> list[Problem]:
         if v.type == "Real" and v.causality in ("input", "output", "parameter"):
             unit = v.unit or (v.declaredType.unit if v.declaredType is not None else None)
             if not unit:
-                problems.append(Problem("cosim", f"{v.name}: Real {v.causality} without a unit"))
+                problems.append(Problem("cosim", f"{v.name}: Real {v.causality} without a unit",
+                                        "warning"))
         if v.type in ("Integer", "Boolean"):
             ok = v.variability == "discrete" or (
                 v.causality in ("parameter", "calculatedParameter")
@@ -105,9 +111,15 @@ def validate_fmu(path: str | os.PathLike) -> list[Problem]:
 
 
 def format_problems(path: str | os.PathLike, problems: list[Problem]) -> str:
-    """Human-readable report for one FMU."""
+    """Human-readable report for one FMU (warnings alone still read OK)."""
+    errors = [p for p in problems if p.severity != "warning"]
+    warnings = len(problems) - len(errors)
     if not problems:
         return f"{path}: OK"
-    lines = [f"{path}: {len(problems)} problem(s)"]
+    if not errors:
+        lines = [f"{path}: OK ({warnings} warning(s))"]
+    else:
+        lines = [f"{path}: {len(errors)} problem(s)"
+                 + (f", {warnings} warning(s)" if warnings else "")]
     lines += [f"  {p}" for p in problems]
     return "\n".join(lines)
