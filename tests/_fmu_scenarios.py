@@ -594,8 +594,46 @@ def sc_sample_period(fmu_dir: str, ctrl_name: str, h: str, period: str = "") -> 
     result(status=st, warnings=[m for s, _, m in c.messages if s == 1])
 
 
+def sc_no_numpy(fmu_dir: str, name: str = "IT2AFSTC", logging: str = "0") -> None:
+    """Instantiate with numpy hidden from the FMU (fmpy set up first; loggingOn = logging)."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import (
+        FMU2Slave,
+        calloc,
+        fmi2CallbackAllocateMemoryTYPE,
+        fmi2CallbackFreeMemoryTYPE,
+        fmi2CallbackFunctions,
+        fmi2CallbackLoggerTYPE,
+        free,
+    )
+    from fmpy.logging import addLoggerProxy
+
+    path = str(Path(fmu_dir) / f"{name}.fmu")
+    md = read_model_description(path)
+    messages: list[str] = []
+
+    def logger(env, inst, status, category, message):
+        messages.append((message or b"").decode())
+
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(logger)
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    addLoggerProxy(byref(cb))
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(path),
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="inst")
+    for mod in [m for m in sys.modules if m == "numpy" or m.startswith("numpy.")]:
+        sys.modules[mod] = None  # "import numpy" now raises ImportError
+    try:
+        fmu.instantiate(callbacks=cb, loggingOn=logging == "1")
+        ok, err = True, ""
+    except Exception as exc:  # fmpy raises when fmi2Instantiate returns NULL
+        ok, err = False, str(exc)
+    result(instantiated=ok, error=err, log=messages)
+
+
 SCENARIOS.update(generic=sc_generic, const=sc_const, float_clock=sc_float_clock,
-                 sample_period=sc_sample_period)
+                 sample_period=sc_sample_period, no_numpy=sc_no_numpy)
 
 
 if __name__ == "__main__":

@@ -1,6 +1,7 @@
-"""FMU timing under other hosts' clocks and steps: a float-accumulated clock (ecos: t += h)
+"""FMU timing and environment under other hosts' clocks and steps: a float-accumulated clock (ecos: t += h)
 gives the same loop as t = k h; a controller stepped at another period than its
-``sample_period`` warns once, through the logger and on stderr."""
+``sample_period`` warns once, through the logger and on stderr; an FMU in a process without
+numpy says what it needs and which interpreter it found."""
 
 from __future__ import annotations
 
@@ -30,3 +31,13 @@ def test_bad_sample_period_is_a_discard_naming_it():
     r = run_scenario("sample_period", "FSMC", "0.001", "-1")
     assert r["status"] == 2
     assert "sample_period = -1.0" in r["stderr"]
+
+
+def test_fmu_without_numpy_says_what_it_needs_and_which_python():
+    for logging in ("0", "1"):
+        r = run_scenario("no_numpy", "TwoLinkArm", logging)
+        assert r["instantiated"] is False and r["returncode"] == 0  # a NULL, not a crash
+        assert "TwoLinkArm FMU: needs numpy" in r["stderr"]
+        assert "which runs Python 3." in r["stderr"] and "python" in r["stderr"]
+        if logging == "1":  # pythonfmu forwards the ImportError to the FMI logger
+            assert any("needs numpy" in m for m in r["log"])
