@@ -1,4 +1,4 @@
-"""FMU timing and environment under other hosts' clocks and steps: a float-accumulated clock (ecos: t += h)
+"""FMU timing and environment under other hosts: a float-accumulated clock (ecos: t += h)
 gives the same loop as t = k h; a controller stepped at another period than its
 ``sample_period`` warns once, through the logger and on stderr; an FMU in a process without
 numpy says what it needs and which interpreter it found."""
