@@ -33,6 +33,7 @@ __all__ = [
     "bench_paper",
     "bench_small",
     "run_libcosim",
+    "libcosim_installed",
     "reference_loop",
     "profile_paper",
     "PAPER_FMU_NAMES",
@@ -241,10 +242,21 @@ def bench_paper(t_end: float = 20.0, h: float = 1e-3, work_dir: str | Path | Non
         "overhead_us_per_period": (res.wall_s - inproc) / periods * 1e6,
         "libcosim_wall_s": None,
     }
-    if libcosim:
+    if libcosim and not libcosim_installed():
+        # the peer is the dev extra's: skip it (as the fuzzy group skips pyit2fls)
+        print("[master] libcosimpy not installed: its peer timing is skipped", file=sys.stderr)
+        out["libcosim"] = "not installed"
+    elif libcosim:
         lc = run_libcosim(ssp, h, t_end, record=False)
         out["libcosim_wall_s"] = lc["wall_s"]
     return out
+
+
+def libcosim_installed() -> bool:
+    """True when the libcosimpy peer (dev extra) is importable."""
+    import importlib.util
+
+    return importlib.util.find_spec("libcosimpy") is not None
 
 
 def bench_small(n_steps: int = 20000, h: float = 1e-3, work_dir: str | Path | None = None,
