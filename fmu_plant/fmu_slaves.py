@@ -33,12 +33,14 @@ _X0_NAMES = ("q0[1]", "q0[2]", "dq0[1]", "dq0[2]")
 
 
 class TwoLinkArm(FmiAdapter):
-    """Two-link arm of the paper (eqs 30-32) with mass variation and disturbance, RK4 sub-steps."""
+    """Two-link arm of the paper (eqs 30-32) with mass variation and disturbance, fixed-step
+    DP5 (default) or RK4 sub-steps."""
 
     fmu_description = (
         "Two-link robot arm (point masses, absolute angles from the upward vertical) of the "
-        "IT2-AFSTC paper, eqs 30-32, with mass variation and disturbance torque; fixed-step RK4 "
-        "with internal sub-steps over each communication step"
+        "IT2-AFSTC paper, eqs 30-32, with mass variation and disturbance torque; fixed-step "
+        "Dormand-Prince 5 (default, parameter integrator) or RK4 with internal sub-steps over "
+        "each communication step"
     )
 
     def _variables(self) -> list[Var]:
