@@ -62,14 +62,16 @@ def test_high_gain_ssp_carries_its_gains(fmu_dir, tmp_path):
 @pytest.mark.parametrize("run", PAPER_RUNS, ids=[r.name for r in PAPER_RUNS])
 def test_foreign_hosts_equal_this_master_in_jacobi(fmu_dir, tmp_path, run):
     ssp = write_run_ssp(tmp_path, run, fmu_dir, t_end=T)
-    rows = {r.host: r for r in xc.crosscheck(ssp, step=run.h, hosts=["libcosim", "ecos"])}
+    rows = {r.host: r for r in xc.crosscheck(ssp, step=run.h,
+                                             hosts=["libcosim", "ecos", "fmpy-container"])}
     assert rows["libcosim"].status == "ok", rows["libcosim"].error
     assert rows["libcosim"].algorithm == "jacobi"
     assert rows["libcosim"].worst == 0.0
     assert set(rows["libcosim"].max_abs) >= {"Arm.q[1]", "Controller.u[2]"}
-    if rows["ecos"].status != "not installed":
-        assert rows["ecos"].status == "ok", rows["ecos"].error
-        assert rows["ecos"].worst == 0.0
+    for host in ("ecos", "fmpy-container"):  # where installed: exact too
+        if rows[host].status != "not installed":
+            assert rows[host].status == "ok", rows[host].error
+            assert rows[host].algorithm == "jacobi" and rows[host].worst == 0.0
 
 
 @pytest.mark.skipif(not HAVE_LIBCOSIM, reason="libcosimpy (dev extra) not installed")
@@ -79,7 +81,8 @@ def test_crosscheck_command_table_and_exit_status(fmu_dir, tmp_path, capsys):
     assert main(["crosscheck", str(ssp), "--stop-time", "0.2"]) == 0
     out = capsys.readouterr().out
     assert "| cosim | gauss-seidel | ok |" in out and "| libcosim | jacobi | ok |" in out
-    assert "fmpy-container" in out  # listed with its reason, not dropped
+    assert "| fmpy-container | jacobi |" in out
+    assert "Controller.u[1]" in out.splitlines()[0]  # connected outputs as columns
     # a system-level set with qualified names: libcosim ignores it -> differs -> exit 1
     comps = read_system(ssp).components
     bad = write_ssp(tmp_path / "system_level.ssp",

@@ -8,8 +8,10 @@ communication points t_1 .. t_N, and the wall time of the run.
 
 Hosts (:data:`HOSTS`): ``cosim`` (this master), ``libcosim`` (libcosimpy, fixed-step Jacobi,
 parameters from the SSP), ``ecos`` (ecospy, fixed-step Jacobi, ``init`` with the
-SSP's one parameter-set name), ``fmpy-container`` (fmpy's container FMU: listed as not
-supported, see :data:`UNSUPPORTED`). A host that is not installed is reported as
+SSP's one parameter-set name), ``fmpy-container`` (fmpy's container FMU,
+:mod:`fmpy.container_fmu`, run by fmpy's ``simulate_fmu``; its doStep sets every component's
+inputs from the last exchanged values and then steps them: Jacobi; the SSP's parameter values
+become the container's parameters). A host that is not installed is reported as
 ``not installed``, never dropped. Every foreign host runs in a child
 process (a pythonfmu FMU loaded and freed once in a process cannot be instantiated again
 there by another host, and a crashing host does not take the check down).
@@ -20,6 +22,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import math
+import os
 import subprocess
 import sys
 import tempfile
@@ -174,14 +177,106 @@ def _run_ecos(ssp: Path, stop: float, step: float,
     return out, wall
 
 
-_RUNNERS = {"libcosim": _run_libcosim, "ecos": _run_ecos}
+def _container_fmu(ssp: Path, variables: Sequence[str], step: float, work: Path
+                   ) -> tuple[Path, dict[str, str]]:
+    """fmpy's container FMU (:mod:`fmpy.container_fmu`) of the system: its components and
+    connections, the SSP's parameter values as container parameters (start values the
+    container applies to the components), ``variables`` as container outputs.
+
+    Two details of fmpy 0.3.32's container: value reference 0 is the independent variable
+    ``time`` (the container's variables start at 1), and connections must carry the
+    container's type names (``Float64``, ``Int32``), which ``write_configuration`` copies from
+    the connectors unmapped."""
+    import uuid
+
+    import attrs
+    from fmpy import read_model_description
+    from fmpy.container_fmu.cli import create_container_fmu
+    from fmpy.container_fmu.config import Component, Configuration, Connection
+    from fmpy.model_description import (
+        CoSimulation,
+        DefaultExperiment,
+        ModelDescription,
+        ModelVariable,
+    )
+
+    from .ssp import read_system
+
+    system = read_system(ssp)
+    comps = {n: Component(name=n, filename=Path(f), modelDescription=read_model_description(
+        str(f))) for n, f in system.components.items()}
+    mvars = {n: {v.name: v for v in c.modelDescription.modelVariables}
+             for n, c in comps.items()}
+    md = ModelDescription(
+        fmiVersion="2.0", modelName="CrossCheckContainer",
+        instantiationToken="{" + str(uuid.uuid5(uuid.NAMESPACE_URL, str(ssp))) + "}",
+        coSimulation=CoSimulation(modelIdentifier="container_fmu",
+                                  canHandleVariableCommunicationStepSize=True,
+                                  fixedInternalStepSize=step),
+        defaultExperiment=DefaultExperiment(startTime=0.0, stepSize=step))
+    md.modelVariables.append(ModelVariable(name="time", type="Real", causality="independent",
+                                           variability="continuous"))
+    mappings: dict[Any, list] = {}
+    names: dict[str, str] = {}
+
+    def flat(key: str) -> str:
+        return "".join(ch if ch.isalnum() else "_" for ch in key)
+
+    for key in variables:
+        comp, var = key.split(".", 1)
+        cv = ModelVariable(name=flat(key), type="Real", causality="output",
+                           variability="continuous")
+        md.modelVariables.append(cv)
+        mappings[cv] = [(comps[comp], mvars[comp][var])]
+        names[key] = cv.name
+    for key, value in system.parameters.items():
+        comp, var = key.split(".", 1)
+        mv = mvars[comp][var]
+        start = (("true" if value else "false") if mv.type == "Boolean"
+                 else str(value) if mv.type == "String" else repr(value))
+        cv = ModelVariable(name="p_" + flat(key), type=mv.type, causality="parameter",
+                           variability=mv.variability, initial="exact")
+        cv.start = start
+        md.modelVariables.append(cv)
+        mappings[cv] = [(comps[comp], mv)]
+    ctype = {"Real": "Float64", "Integer": "Int32"}
+
+    def connector(comp: str, var: str):
+        v = mvars[comp][var]
+        return attrs.evolve(v, type=ctype.get(v.type, v.type))
+
+    conns = [Connection(startElement=comps[c.start_element],
+                        startConnectors=[connector(c.start_element, c.start_connector)],
+                        endElement=comps[c.end_element],
+                        endConnectors=[connector(c.end_element, c.end_connector)])
+             for c in system.connections]
+    cfg = Configuration(parallelDoStep=False, modelDescription=md,
+                        components=list(comps.values()), connections=conns,
+                        variableMappings=mappings)
+    (work / "unzipped").mkdir(parents=True, exist_ok=True)
+    path = work / "Container.fmu"
+    create_container_fmu(cfg, work / "unzipped", path)
+    return path, names
+
+
+def _run_container(ssp: Path, stop: float, step: float,
+                   variables: Sequence[str]) -> tuple[dict[str, np.ndarray], float]:
+    from fmpy import simulate_fmu
+
+    with tempfile.TemporaryDirectory(prefix="cosim-xc-") as d:
+        fmu, names = _container_fmu(ssp, variables, step, Path(d))
+        t0 = time.perf_counter()
+        res = simulate_fmu(str(fmu), start_time=0.0, stop_time=stop, step_size=step,
+                           output_interval=step, output=list(names.values()))
+        wall = time.perf_counter() - t0
+    n = round(stop / step)
+    return {k: np.asarray(res[c][1:n + 1], float) for k, c in names.items()}, wall
+
+
+_RUNNERS = {"libcosim": _run_libcosim, "ecos": _run_ecos, "fmpy-container": _run_container}
 
 #: Hosts known but not driven by this check (listed in the table with the reason).
-UNSUPPORTED = {
-    "fmpy-container": "not supported: fmpy >= 0.3.2x replaced fmpy.fmucontainer by "
-                      "fmpy.container_fmu (a ModelDescription-based API) and this check does "
-                      "not build that container yet",
-}
+UNSUPPORTED: dict[str, str] = {}
 
 
 def _child_main(argv: Sequence[str]) -> int:
@@ -190,7 +285,9 @@ def _child_main(argv: Sequence[str]) -> int:
     data, wall = _RUNNERS[a["host"]](Path(a["ssp"]), a["stop"], a["step"], a["vars"])
     np.savez(a["out"], wall_s=np.float64(wall), **{f"v{i}": data[k]
                                                    for i, k in enumerate(a["vars"])})
-    return 0
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)  # pythonfmu's exit-time finaliser can abort a process that loaded its FMUs
 
 
 def _run_foreign(host: str, ssp: Path, stop: float, step: float, variables: Sequence[str],
@@ -311,7 +408,12 @@ def cmd_crosscheck(args) -> int:
     except ValueError as exc:
         print(f"cosim crosscheck: error: {exc}", file=sys.stderr)
         return 2
-    print(format_table(rows, args.output))
+    outputs = args.output
+    if outputs is None:  # the exchanged signals as columns (every output is in the max column)
+        from .ssp import read_system
+
+        outputs = list(dict.fromkeys(c.start for c in read_system(args.system).connections))
+    print(format_table(rows, outputs))
     bad = [r for r in rows if r.status == "failed"
            or (r.status == "ok" and not r.worst <= args.tol)]
     for r in bad:
@@ -339,6 +441,7 @@ def add_crosscheck_parser(subparsers: Any):
     p.add_argument("--host", nargs="+", default=None, choices=list(HOSTS),
                    help="foreign hosts to try (default: all)")
     p.add_argument("--output", nargs="+", default=None, metavar="COMP.VAR",
-                   help="outputs shown as table columns (default: all)")
+                   help="outputs shown as table columns (default: the connected outputs; the "
+                        "max column covers every output)")
     p.set_defaults(func=cmd_crosscheck)
     return p
