@@ -92,6 +92,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         order = [o for o in args.order.split(",") if o.strip()] if args.order else None
         master = Master(system, step=args.step, algorithm=args.algorithm, order=order,
                         multiples=multiples, allow_algebraic_loops=args.allow_loops)
+        for line in master.timing_report():  # the order and every delay, before stepping
+            if line.startswith("warning:"):
+                print(f"cosim run: {line}", file=sys.stderr)
+            elif not args.quiet:
+                print(f"cosim run: {line}")
         res = master.run(stop_time=args.stop_time, params=params, record=args.record,
                          decimate=args.decimate, quiet=args.quiet)
     except (MasterError, SSPError, ArchiveError, UnsafeXMLError, ValueError, OSError) as e:
@@ -122,7 +127,8 @@ def add_validate_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
-    """Handler of ``cosim validate``: exit 1 when any FMU has a problem."""
+    """Handler of ``cosim validate``: exit 1 when any FMU has a problem (warnings, e.g. a
+    variable without a unit, are printed but do not fail)."""
     from .validate import format_problems, validate_fmu
 
     bad = 0
@@ -132,7 +138,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
         except Exception as e:  # pragma: no cover - defensive
             return _fail(args, e, 2)
         print(format_problems(f, problems))
-        bad += bool(problems)
+        bad += any(p.severity != "warning" for p in problems)
     return 1 if bad else 0
 
 
