@@ -28,6 +28,7 @@ GROUPS = {
     "fmu": "bench.fmu_cases",
     "master": "bench.master_cases",
     "campaign": "bench.campaign_cases",
+    "native": "bench.native_host_cases",
 }
 
 
