@@ -1,0 +1,364 @@
+/* controller.c - see controller.h; mirrors fmu_controller/controllers.py. */
+#include "controller.h"
+
+#include <math.h>
+#include <string.h>
+
+/* --- tiny algebra ------------------------------------------------------------------------ */
+
+/* controllers._pinv_2x2: closed-form G^-1 v of G = [[a, b], [c, d]] and sigma_min; returns 0
+ * (use the SVD) when G is too close to singular for the inverse. */
+static int pinv_2x2(double a, double b, double c, double d, double v1, double v2,
+                    double u[2], double *sigma_min)
+{
+    const double fro2 = a * a + b * b + c * c + d * d;
+    const double det = a * d - b * c;
+    const double disc = fro2 * fro2 - 4.0 * det * det;
+    const double smax = sqrt(0.5 * (fro2 + sqrt(disc > 0.0 ? disc : 0.0)));
+    const double smin = smax > 0.0 ? fabs(det) / smax : 0.0;
+    *sigma_min = smin;
+    if (smax > 0.0 && smin >= CTL_PINV_RCOND * smax) {
+        u[0] = (d * v1 - b * v2) / det;
+        u[1] = (a * v2 - c * v1) / det;
+        return 1;
+    }
+    return 0;
+}
+
+/* One-sided (Hestenes) Jacobi on the rows of G: W = G^T V with orthogonal columns w_i, so
+ * G = V diag(sigma) (W diag(1/sigma))^T and G^+ v = sum_i w_i (V^T v)_i / sigma_i^2 over
+ * sigma_i > rcond sigma_max (numpy.linalg.pinv's cutoff). sigma (p values, unsorted). */
+static void jacobi_svd(const double g[CTL_P * CTL_K], double w[CTL_P][CTL_K],
+                       double vm[CTL_P][CTL_P], double sigma[CTL_P])
+{
+    int i, j, l, sweep;
+    for (i = 0; i < CTL_P; ++i) {
+        for (l = 0; l < CTL_K; ++l)
+            w[i][l] = g[i * CTL_K + l];
+        for (l = 0; l < CTL_P; ++l)
+            vm[l][i] = (l == i) ? 1.0 : 0.0;
+    }
+    for (sweep = 0; sweep < 60; ++sweep) {
+        int rotated = 0;
+        for (i = 0; i < CTL_P; ++i) {
+            for (j = i + 1; j < CTL_P; ++j) {
+                double alpha = 0.0, beta = 0.0, gamma = 0.0, zeta, t, cs, sn;
+                for (l = 0; l < CTL_K; ++l) {
+                    alpha += w[i][l] * w[i][l];
+                    beta += w[j][l] * w[j][l];
+                    gamma += w[i][l] * w[j][l];
+                }
+                if (gamma == 0.0 || fabs(gamma) <= 1e-17 * sqrt(alpha * beta))
+                    continue;
+                rotated = 1;
+                zeta = (beta - alpha) / (2.0 * gamma);
+                t = (zeta >= 0.0 ? 1.0 : -1.0) / (fabs(zeta) + sqrt(1.0 + zeta * zeta));
+                cs = 1.0 / sqrt(1.0 + t * t);
+                sn = cs * t;
+                for (l = 0; l < CTL_K; ++l) {
+                    const double wi = w[i][l], wj = w[j][l];
+                    w[i][l] = cs * wi - sn * wj;
+                    w[j][l] = sn * wi + cs * wj;
+                }
+                for (l = 0; l < CTL_P; ++l) {
+                    const double vi = vm[l][i], vj = vm[l][j];
+                    vm[l][i] = cs * vi - sn * vj;
+                    vm[l][j] = sn * vi + cs * vj;
+                }
+            }
+        }
+        if (!rotated)
+            break;
+    }
+    for (i = 0; i < CTL_P; ++i) {
+        double n2 = 0.0;
+        for (l = 0; l < CTL_K; ++l)
+            n2 += w[i][l] * w[i][l];
+        sigma[i] = sqrt(n2);
+    }
+}
+
+static double min_of(const double *a, int n)
+{
+    double m = a[0];
+    int i;
+    for (i = 1; i < n; ++i)
+        if (a[i] < m)
+            m = a[i];
+    return m;
+}
+
+/* controllers.pinv_apply (the SVD path of numpy.linalg.pinv; a 1 x 1 G as numpy's SVD gives
+ * it: (1 / g) v). */
+void pinv_apply(const double g[CTL_P * CTL_K], const double v[CTL_P], double u[CTL_K],
+                double *sigma_min)
+{
+#if CTL_P == 1 && CTL_K == 1
+    const double s = fabs(g[0]);
+    *sigma_min = s;
+    u[0] = s > CTL_PINV_RCOND * s ? (1.0 / g[0]) * v[0] : 0.0;
+#else
+    double w[CTL_P][CTL_K], vm[CTL_P][CTL_P], sigma[CTL_P], smax = 0.0;
+    int i, l;
+#if CTL_P == 2 && CTL_K == 2
+    if (pinv_2x2(g[0], g[1], g[2], g[3], v[0], v[1], u, sigma_min))
+        return;
+#endif
+    jacobi_svd(g, w, vm, sigma);
+    for (i = 0; i < CTL_P; ++i)
+        if (sigma[i] > smax)
+            smax = sigma[i];
+    for (l = 0; l < CTL_K; ++l)
+        u[l] = 0.0;
+    for (i = 0; i < CTL_P; ++i) {
+        double proj = 0.0;
+        if (!(sigma[i] > CTL_PINV_RCOND * smax))
+            continue;
+        for (l = 0; l < CTL_P; ++l)
+            proj += vm[l][i] * v[l];
+        proj = proj / sigma[i] / sigma[i];
+        for (l = 0; l < CTL_K; ++l)
+            u[l] += w[i][l] * proj;
+    }
+    *sigma_min = min_of(sigma, CTL_P);
+#endif
+}
+
+/* sigma_min of G (Controller.reset: numpy.linalg.svd(g_hat0)[-1]). */
+static double sigma_min_of(const double g[CTL_P * CTL_K])
+{
+#if CTL_P == 1 && CTL_K == 1
+    return fabs(g[0]);
+#else
+    double w[CTL_P][CTL_K], vm[CTL_P][CTL_P], sigma[CTL_P];
+    jacobi_svd(g, w, vm, sigma);
+    return min_of(sigma, CTL_P);
+#endif
+}
+
+/* --- construction -------------------------------------------------------------------------- */
+
+/* lam ** e as numpy evaluates it for an integer exponent (0: one, 1: copy, 2: square). */
+static double int_power(double x, int e)
+{
+    if (e == 0)
+        return 1.0;
+    if (e == 1)
+        return x;
+    if (e == 2)
+        return x * x;
+    return pow(x, (double)e);
+}
+
+static double binomial(int n, int r)
+{
+    double b = 1.0;
+    int i;
+    for (i = 1; i <= r; ++i)
+        b = b * (double)(n - r + i) / (double)i; /* exact for the small n of a state order */
+    return b;
+}
+
+/* controllers.sliding_surface_weights (eq. 7): a_m = C(n-1, n-1-m) lambda^(n-1-m). */
+static void sliding_surface_weights(const double lam[CTL_P], double w[CTL_N][CTL_P])
+{
+    int m, i;
+    for (m = 0; m < CTL_N; ++m)
+        for (i = 0; i < CTL_P; ++i)
+            w[m][i] = binomial(CTL_N - 1, CTL_N - 1 - m) * int_power(lam[i], CTL_N - 1 - m);
+}
+
+/* Controller.__init__ */
+void controller_init(Controller *c, const ControllerParams *params)
+{
+    double row_theta0[CTL_N_ROWS];
+    int i, j;
+    memset(c, 0, sizeof *c);
+    c->params = *params;
+    for (i = 0; i < CTL_P; ++i) {
+        c->reaching.alpha[i] = params->alpha[i];
+        c->reaching.beta[i] = params->beta[i];
+        c->reaching.mu[i] = params->mu[i];
+        c->inv_s_radius[i] = 1.0 / params->s_radius[i];
+    }
+    sliding_surface_weights(params->lam, c->s_weight);
+    /* bank rows: F (p), G (p k), then a[1..p], b[1..p] */
+    for (i = 0; i < CTL_N_ROWS; ++i)
+        row_theta0[i] = 0.0;
+    for (i = 0; i < CTL_P; ++i) {
+        c->neg_gamma[i] = -params->gamma_f[i];
+        for (j = 0; j < CTL_K; ++j) {
+            c->neg_gamma[CTL_P + i * CTL_K + j] = -params->gamma_g[i * CTL_K + j];
+            row_theta0[CTL_P + i * CTL_K + j] = params->g_hat0[i * CTL_K + j];
+        }
+#if CTL_REACHING == CTL_REACHING_FUZZY_SUPER_TWISTING
+        c->neg_gamma[CTL_P + CTL_P * CTL_K + i] = -params->gamma_a[i];
+        c->neg_gamma[CTL_P + CTL_P * CTL_K + CTL_P + i] = -params->gamma_b[i];
+#endif
+    }
+    bank_init(&c->bank, params->state_radius, row_theta0);
+    controller_reset(c);
+}
+
+/* Controller.reset */
+void controller_reset(Controller *c)
+{
+    int s, i;
+    memcpy(c->theta, c->bank.theta0, sizeof c->theta);
+    memset(c->rate, 0, sizeof c->rate);
+    c->has_t = 0;
+    c->t = 0.0;
+    c->steps = 0.0;
+    memset(c->z, 0, sizeof c->z);
+    memset(c->sign_s, 0, sizeof c->sign_s);
+    memset(c->u, 0, sizeof c->u);
+    memset(c->s, 0, sizeof c->s);
+    memset(c->e, 0, sizeof c->e);
+    for (s = 0; s < CTL_N_SYS; ++s)
+        for (i = 0; i < BANK_SYS_ROWS[s]; ++i)
+            c->y[BANK_SYS_ROW0[s] + i] =
+                c->bank.theta0[BANK_SYS_THETA0[s] + i * BANK_SYS_RULES[s]];
+    reaching_gains(&c->reaching, c->s, c->y + CTL_P + CTL_P * CTL_K, c->gain_a, c->gain_b);
+    c->sigma_min = sigma_min_of(c->params.g_hat0);
+    c->clipped_count = 0;
+    c->bank.has_mask = 0;
+}
+
+/* --- the control step ---------------------------------------------------------------------- */
+
+/* Controller.step_values (eqs 7, 8, 11/23, 13, 24). */
+ControllerStatus controller_step(Controller *c, double t, const double x[CTL_NP],
+                                 const double ref[CTL_N_REF], ControllerFailure *failure)
+{
+    double dt, err[CTL_NP], s[CTL_P], delta[CTL_P], s_adapt[CTL_P], z[CTL_P];
+    double v[CTL_N_BANK_INPUTS], u_st[CTL_P], rhs[CTL_P], u[CTL_K], sigma_min;
+    double factor[CTL_N_ROWS];
+    int i, j, m, e, sys, clipped;
+
+    /* non-finite inputs (Controller._first_non_finite) */
+    if (!isfinite(t)) {
+        failure->index = -1;
+        failure->value = t;
+        return CTL_ON_INVALID_HOLD ? CTL_HELD : CTL_BAD_INPUT;
+    }
+    for (i = 0; i < CTL_NP + CTL_N_REF; ++i) {
+        const double val = i < CTL_NP ? x[i] : ref[i - CTL_NP];
+        if (!isfinite(val)) {
+            failure->index = i;
+            failure->value = val;
+            return CTL_ON_INVALID_HOLD ? CTL_HELD : CTL_BAD_INPUT;
+        }
+    }
+    dt = c->has_t ? t - c->t : 0.0;
+    if (dt < 0.0) {
+        failure->index = -1;
+        failure->value = c->t;
+        return CTL_BAD_TIME;
+    }
+
+    /* forward Euler over the elapsed period, into scratch (committed only on success) */
+    for (e = 0; e < CTL_L; ++e) {
+        double th = c->theta[e] + dt * c->rate[e];
+#if CTL_HAS_THETA_BOUND
+        th = th < -CTL_THETA_BOUND ? -CTL_THETA_BOUND : th;
+        th = th > CTL_THETA_BOUND ? CTL_THETA_BOUND : th;
+#endif
+        c->theta_next[e] = th;
+    }
+    for (i = 0; i < CTL_P; ++i)
+        z[i] = c->z[i] + dt * c->sign_s[i];
+
+    /* e^(m)_i = x_d^(m)_i - x^(m)_i; s (eq. 7) and delta (eq. 8) */
+    for (i = 0; i < CTL_NP; ++i)
+        err[i] = ref[i] - x[i];
+    for (i = 0; i < CTL_P; ++i) {
+        double acc = 0.0;
+        for (m = 0; m < CTL_N; ++m)
+            acc += c->s_weight[m][i] * err[m * CTL_P + i];
+        s[i] = acc;
+        acc = 0.0;
+        for (m = 1; m < CTL_N; ++m)
+            acc += c->s_weight[m - 1][i] * err[m * CTL_P + i];
+        delta[i] = acc;
+#if CTL_DEAD_ZONE_ON
+        s_adapt[i] = fabs(s[i]) < CTL_DEAD_ZONE ? 0.0 : s[i];
+#else
+        s_adapt[i] = s[i];
+#endif
+    }
+
+    /* the fuzzy bank at [x, s / s_radius] (eqs 3, 4, 6, 21) */
+    for (i = 0; i < CTL_NP; ++i)
+        v[i] = x[i];
+    for (i = 0; i < CTL_P; ++i)
+        v[CTL_NP + i] = s[i] * c->inv_s_radius[i];
+    if (bank_evaluate(&c->bank, v, c->theta_next, c->y_next, c->xi, &clipped) != 0) {
+        failure->index = -1;
+        failure->value = 0.0;
+        return CTL_BAD_FIRING;
+    }
+
+    /* u = G-hat^+ (x_d^(n) - F-hat + delta - u_ST) (eqs 11, 23, 34, 35) */
+    reaching_evaluate(&c->reaching, s, z, c->y_next + CTL_P + CTL_P * CTL_K, s_adapt, u_st,
+                      factor + CTL_P + CTL_P * CTL_K);
+    for (i = 0; i < CTL_P; ++i)
+        rhs[i] = ref[CTL_NP + i] - c->y_next[i] + delta[i] - u_st[i];
+    pinv_apply(c->y_next + CTL_P, rhs, u, &sigma_min);
+#if CTL_HAS_U_MAX
+    for (j = 0; j < CTL_K; ++j) {
+        u[j] = u[j] > CTL_U_MAX ? CTL_U_MAX : u[j];
+        u[j] = u[j] < -CTL_U_MAX ? -CTL_U_MAX : u[j];
+    }
+#endif
+    for (j = 0; j < CTL_K; ++j) {
+        if (!isfinite(u[j])) {
+            failure->index = j;
+            failure->value = sigma_min;
+            return CTL_BAD_CONTROL;
+        }
+    }
+
+    /* rates of eq. 13 (F: -gamma_f s_i xi; G: -gamma_g s_i u_j xi) and of the reaching law
+     * (eq. 24), applied over the next period */
+    for (i = 0; i < CTL_P; ++i) {
+        factor[i] = s_adapt[i];
+        for (j = 0; j < CTL_K; ++j)
+            factor[CTL_P + i * CTL_K + j] = s_adapt[i] * u[j];
+    }
+    for (sys = 0; sys < CTL_N_SYS; ++sys) {
+        const int mr = BANK_SYS_RULES[sys];
+        int r;
+        for (r = 0; r < BANK_SYS_ROWS[sys]; ++r) {
+            const int row = BANK_SYS_ROW0[sys] + r;
+            const int off = BANK_SYS_THETA0[sys] + r * mr;
+            const double g = c->neg_gamma[row] * factor[row];
+            for (j = 0; j < mr; ++j) {
+                double rt = g * c->xi[off + j];
+#if CTL_LEAKAGE_ON
+                rt = rt - CTL_LEAKAGE * (c->theta_next[off + j] - c->bank.theta0[off + j]);
+#endif
+                c->rate_next[off + j] = rt;
+            }
+        }
+    }
+
+    /* commit */
+    memcpy(c->theta, c->theta_next, sizeof c->theta);
+    memcpy(c->rate, c->rate_next, sizeof c->rate);
+    memcpy(c->y, c->y_next, sizeof c->y);
+    for (i = 0; i < CTL_P; ++i) {
+        c->z[i] = z[i];
+        c->sign_s[i] = s[i] > 0.0 ? 1.0 : (s[i] < 0.0 ? -1.0 : 0.0);
+        c->s[i] = s[i];
+        c->e[i] = err[i];
+    }
+    for (j = 0; j < CTL_K; ++j)
+        c->u[j] = u[j];
+    c->t = t;
+    c->has_t = 1;
+    c->steps += 1.0;
+    c->sigma_min = sigma_min;
+    c->clipped_count = clipped;
+    reaching_gains(&c->reaching, c->s, c->y + CTL_P + CTL_P * CTL_K, c->gain_a, c->gain_b);
+    return CTL_OK;
+}

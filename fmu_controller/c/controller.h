@@ -1,0 +1,89 @@
+/* controller.h - the adaptive fuzzy sliding-mode controllers IT2-AFSTC (eq. 23), FSTC (eq. 35)
+ * and FSMC (eq. 34) as plain C99 (controllers.py, class Controller).
+ *
+ * The structure (n, p, k, rule bases, sets, type reduction, reaching law, options) is fixed at
+ * build time by controller_config.h (rendered by fmu_controller/native_config.py); the values
+ * a user tunes arrive in ControllerParams. A Controller is one fixed-size block without
+ * pointers: copy it with memcpy to save or restore its state. It knows nothing of FMI.
+ */
+#ifndef FMU_CONTROLLER_CONTROLLER_H
+#define FMU_CONTROLLER_CONTROLLER_H
+
+#include "controller_config.h"
+#include "fuzzy_bank.h"
+#include "reaching.h"
+
+#define CTL_PINV_RCOND 1e-6 /* controllers.PINV_RCOND */
+#define CTL_N_REF ((CTL_N + 1) * CTL_P)
+
+/* The tunable values (ControllerConfig fields; matrices row-major p x k). Unused gains of the
+ * other reaching laws are ignored. */
+typedef struct {
+    double lam[CTL_P];
+    double gamma_f[CTL_P];
+    double gamma_g[CTL_P * CTL_K];
+    double gamma_a[CTL_P], gamma_b[CTL_P];
+    double alpha[CTL_P], beta[CTL_P];
+    double mu[CTL_P];
+    double g_hat0[CTL_P * CTL_K];
+    double state_radius[CTL_NP];
+    double s_radius[CTL_P];
+} ControllerParams;
+
+typedef enum {
+    CTL_OK = 0,
+    CTL_HELD = 1,         /* on_invalid = "hold": a non-finite input, the last u returned */
+    CTL_BAD_INPUT = 2,    /* a non-finite t (index -1), x[index] or ref[index - n p] */
+    CTL_BAD_TIME = 3,     /* t before the last step (value = the last step's t) */
+    CTL_BAD_CONTROL = 4,  /* the control is not finite (value = sigma_min of G-hat) */
+    CTL_BAD_FIRING = 5    /* type reduction met a zero denominator */
+} ControllerStatus;
+
+/* What went wrong in a failed step (the state is then exactly as before the step). */
+typedef struct {
+    int index;
+    double value;
+} ControllerFailure;
+
+typedef struct {
+    /* fixed by controller_init */
+    ControllerParams params;
+    ReachingGains reaching;
+    double s_weight[CTL_N][CTL_P]; /* sliding_surface_weights (eq. 7) */
+    double inv_s_radius[CTL_P];
+    double neg_gamma[CTL_N_ROWS];  /* -gamma per bank row: theta' = -gamma factor xi */
+    FuzzyBank bank;
+    /* state (Controller.reset / get_state) */
+    double theta[CTL_L], rate[CTL_L];
+    double z[CTL_P], sign_s[CTL_P];
+    double u[CTL_K], s[CTL_P], e[CTL_P];
+    double y[CTL_N_ROWS];          /* bank outputs: F-hat, G-hat (row-major), gain systems */
+    double gain_a[CTL_P], gain_b[CTL_P];
+    double t;
+    int has_t;                     /* 0: no step yet (Controller.t is None) */
+    int clipped_count;
+    double steps;
+    double sigma_min;
+    /* scratch of one step (not state) */
+    double xi[CTL_L], theta_next[CTL_L], rate_next[CTL_L], y_next[CTL_N_ROWS];
+} Controller;
+
+/* Controller.__init__ + reset: build the controller from validated parameters. */
+void controller_init(Controller *c, const ControllerParams *params);
+
+/* Controller.reset: back to the freshly built state. */
+void controller_reset(Controller *c);
+
+/* Controller.step_values (eqs 7, 8, 11/23, 13, 24): one sampled-data step at t with the
+ * measured state x (n p values) and the reference ref ((n + 1) p values). CTL_OK: c->u, s,
+ * e, y, gain_a, gain_b, sigma_min, clipped_count hold the step's results. Any other status
+ * leaves the state as it was (only the KM warm start may change) and fills *failure. */
+ControllerStatus controller_step(Controller *c, double t, const double x[CTL_NP],
+                                 const double ref[CTL_N_REF], ControllerFailure *failure);
+
+/* controllers.pinv_apply: u = G^+ v (Moore-Penrose, singular values below
+ * CTL_PINV_RCOND * sigma_max dropped) and sigma_min of G (p x k, row-major). */
+void pinv_apply(const double g[CTL_P * CTL_K], const double v[CTL_P], double u[CTL_K],
+                double *sigma_min);
+
+#endif /* FMU_CONTROLLER_CONTROLLER_H */

@@ -1,0 +1,29 @@
+/* type_reduction.h - Karnik-Mendel type reduction of crisp-consequent IT2 systems (eqs 3-4),
+ * as the fuzzy bank does it (type_reduction.py, bank.py FuzzyBank._km), and numpy's summation.
+ */
+#ifndef FMU_CONTROLLER_TYPE_REDUCTION_H
+#define FMU_CONTROLLER_TYPE_REDUCTION_H
+
+/* type_reduction._TIE_ULPS: a rule whose theta is within this many ulps (of max |theta|) of an
+ * end value counts as left of the switch point. */
+#define TR_TIE_ULPS 64.0
+
+/* numpy.add.reduce of a[0..n-1]: pairwise summation (8 accumulators in blocks of <= 128,
+ * sequential below 8 terms), as numpy's DOUBLE_pairwise_sum. */
+double tr_pairwise_sum(const double *a, int n);
+
+/* numpy.add.reduceat over one segment a[0..n-1] (n >= 1): a[0] + pairwise(a[1..n-1]). */
+double tr_reduceat_sum(const double *a, int n);
+
+/* FuzzyBank._km for one row of m rules (eqs 3, 4, 6): both ends by Karnik-Mendel iterations
+ * with the tie tolerance, warm-started from `mask` (2 m flags: plane 0 the left end - upper
+ * firing where theta <= y -, plane 1 the right end - lower firing where theta <= y) when `warm`
+ * is nonzero, else from the mid-firing estimate. At most max_iter passes. On return `mask`
+ * holds the converged switch flags, *y = (y_l + y_r) / 2 and xi = (xi_l + xi_r) / 2.
+ * `work` holds 2 m doubles. Returns 0, or -1 when a zero denominator turned up (the bank's
+ * general path; unreachable with the build-time firing bound of native_config.py). */
+int tr_km_row(const double *w_lower, const double *w_upper, const double *theta, int m,
+              unsigned char *mask, int warm, int max_iter, double *y, double *xi,
+              double *work);
+
+#endif /* FMU_CONTROLLER_TYPE_REDUCTION_H */

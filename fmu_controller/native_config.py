@@ -1,0 +1,235 @@
+"""The build-time structure of a native controller: ``controller_config.h`` from a config.
+
+The C controllers (``fmu_controller/c/``) are fixed-size: the structure of a
+:class:`~fmu_controller.config.ControllerConfig` (``n``, ``p``, ``k``, the rule-base inputs,
+the number and shape of the sets, the type reduction, the reaching law and the options) becomes
+compile-time constants, so every array of the controller's state has a fixed size and the state
+holds no pointers. The values a user tunes (``lambda``, ``gamma_*``, ``alpha``/``beta``/``mu``,
+``G_hat0``, the universes) are not baked in: they arrive as FMI parameters.
+
+Structures the C code does not implement are refused with a ValueError naming the field and the
+supported values (:data:`SUPPORTED`).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Sequence
+from typing import Any
+
+from .config import ControllerConfig
+
+__all__ = ["SUPPORTED", "C_SOURCES", "C_HEADERS", "check_supported", "bank_layout",
+           "render_controller_config"]
+
+#: What the native controllers implement, per ControllerConfig field (other fields: any value).
+SUPPORTED = {
+    "mf": ("gauss_std",),
+    "type_reduction": ("km",),  # checked for fuzzy = "it2" only (type-1 systems ignore it)
+}
+
+#: The C sources of the controller math and its FMI model file, in ``fmu_controller/c/``.
+C_SOURCES = ("membership.c", "type_reduction.c", "fuzzy_bank.c", "reaching.c", "controller.c",
+             "controller_model.c")
+C_HEADERS = ("membership.h", "type_reduction.h", "fuzzy_bank.h", "reaching.h", "controller.h")
+
+# Largest exponent magnitude a rule's firing may reach (exp(-700) is a normal double): with
+# more the firing of a rule can underflow to zero, for which the bank takes numpy's general
+# (padded) path, which the C code does not implement.
+_MAX_EXPONENT = 700.0
+# Largest rule base of one system (keeps the per-step scratch on the stack small).
+_MAX_RULES = 6561
+_REACHING = {"fuzzy_super_twisting": 1, "super_twisting": 2, "sign": 3}
+
+
+def _sigma_fractions(c: ControllerConfig) -> tuple[float, float]:
+    """sigma_lower, sigma_upper as fractions of the set spacing (membership.gaussian_partition)."""
+    if c.fuzzy == "it2":
+        return float(c.fou[0]), float(c.fou[1])
+    return float(c.t1_width), float(c.t1_width)
+
+
+def bank_layout(c: ControllerConfig) -> dict[str, Any]:
+    """The fuzzy bank of :class:`~fmu_controller.controllers.Controller` as plain numbers.
+
+    Systems F (p rows), G (p k rows) and, for the fuzzy super-twisting law, a[1..p], b[1..p]
+    (one row each over the bank input ``n p + i``); per system its inputs (bank slots), rows,
+    rules and the offsets of its first entry, firing value, row and parameter.
+    """
+    n, p, k = c.n, c.p, c.k
+    systems = [(tuple(c.f_input_indices), p), (tuple(c.g_input_indices), p * k)]
+    if c.reaching == "fuzzy_super_twisting":
+        systems += [((n * p + i,), 1) for _ in ("a", "b") for i in range(p)]
+    out: dict[str, list[int]] = {k_: [] for k_ in ("nin", "rows", "rules", "entry0", "fire0",
+                                                   "row0", "theta0", "slot")}
+    entry = fire = row = theta = 0
+    for slots, rows in systems:
+        rules = c.n_sets ** len(slots)
+        out["nin"].append(len(slots))
+        out["rows"].append(rows)
+        out["rules"].append(rules)
+        out["entry0"].append(entry)
+        out["fire0"].append(fire)
+        out["row0"].append(row)
+        out["theta0"].append(theta)
+        out["slot"].extend(slots)
+        entry += len(slots)
+        fire += rules
+        row += rows
+        theta += rows * rules
+    return {**out, "n_sys": len(systems), "n_entries": entry, "n_fire": fire, "n_rows": row,
+            "size": theta, "max_rules": max(out["rules"]), "max_nin": max(out["nin"])}
+
+
+def check_supported(c: ControllerConfig) -> None:
+    """Raise ValueError naming the field and the supported values unless the C code implements
+    the structure of ``c``."""
+    if not isinstance(c, ControllerConfig):
+        raise TypeError("config: expected a ControllerConfig")
+    if c.mf not in SUPPORTED["mf"]:
+        raise ValueError(f"mf: the native controllers implement {SUPPORTED['mf']}, "
+                         f"got {c.mf!r}")
+    if c.fuzzy == "it2" and c.type_reduction not in SUPPORTED["type_reduction"]:
+        raise ValueError(f"type_reduction: the native controllers implement "
+                         f"{SUPPORTED['type_reduction']}, got {c.type_reduction!r}")
+    layout = bank_layout(c)
+    if layout["max_rules"] > _MAX_RULES:
+        raise ValueError(f"n_sets, f_inputs, g_inputs: a rule base of {layout['max_rules']} "
+                         f"rules; the native controllers take at most {_MAX_RULES} per system")
+    # Worst firing exponent of a rule: every input at the far end of its universe from the
+    # set's centre, (distance / sigma_lower)^2 / 2 per input, distance (n_sets - 1) spacings.
+    frac = _sigma_fractions(c)[0]
+    ratio = (max(c.n_sets - 1, 1)) / frac
+    worst = 0.5 * ratio * ratio * layout["max_nin"]
+    if worst > _MAX_EXPONENT:
+        fld = "fou" if c.fuzzy == "it2" else "t1_width"
+        raise ValueError(f"n_sets, {fld}: a rule's firing can underflow to zero (exponent "
+                         f"down to -{worst:.0f}); the native controllers need the firing "
+                         f"exponent >= -{_MAX_EXPONENT:.0f}: fewer sets, fewer rule-base "
+                         f"inputs or wider sets")
+
+
+def _mangle(name: str) -> str:
+    """The C index-macro stem of an FMI name, as ``fmu_export.native_variables`` makes it."""
+    return re.sub(r"[^A-Za-z0-9_]", "_", name).rstrip("_")
+
+
+def _c_list(values: Sequence[Any]) -> str:
+    return "{" + ", ".join(str(v) for v in values) + "}"
+
+
+def _c_double(x: float) -> str:
+    x = float(x)
+    if not math.isfinite(x):
+        raise ValueError(f"expected a finite number, got {x!r}")
+    return repr(x)
+
+
+def _c_string(text: str) -> str:
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def _interface_lines(c: ControllerConfig, interface: Any) -> list[str]:
+    state = list(interface.state)
+    reference = list(interface.reference)
+    control = list(interface.control)
+    if len(state) != c.n * c.p or len(reference) != (c.n + 1) * c.p or len(control) != c.k:
+        raise ValueError(f"interface: expected {c.n * c.p} state, {(c.n + 1) * c.p} reference "
+                         f"and {c.k} control names, got {len(state)}, {len(reference)}, "
+                         f"{len(control)}")
+    ranges = getattr(interface, "ranges", "vector")
+    if ranges not in ("arm", "vector"):
+        raise ValueError(f"interface.ranges: expected 'arm' or 'vector', got {ranges!r}")
+    if ranges == "arm" and (c.n, c.p) != (2, 2):
+        raise ValueError("interface.ranges: 'arm' (q_range, dq_range, s_range) needs n = p = 2")
+
+    def idx(names: list[str]) -> str:
+        return _c_list([f"R_{_mangle(nm)}" for nm in names])
+
+    def strs(names: list[str]) -> str:
+        return "{" + ", ".join(_c_string(nm) for nm in names) + "}"
+
+    return [
+        "/* FMI interface (index macros of model_variables.h; used by controller_model.c) */",
+        "#define CTL_HAS_INTERFACE 1",
+        f"#define CTL_RANGES_ARM {int(ranges == 'arm')}",
+        f"#define CTL_X_INDEX {idx(state)}",
+        f"#define CTL_X_NAMES {strs(state)}",
+        f"#define CTL_REF_INDEX {idx(reference)}",
+        f"#define CTL_REF_NAMES {strs(reference)}",
+        f"#define CTL_U_INDEX {idx(control)}",
+        f"#define CTL_U_NAMES {strs(control)}",
+    ]
+
+
+def render_controller_config(config: ControllerConfig, interface: Any = None) -> str:
+    """Text of ``controller_config.h`` for ``config``.
+
+    Parameters
+    ----------
+    config : ControllerConfig
+        Its structure is checked with :func:`check_supported`.
+    interface : object with ``state``, ``reference``, ``control`` (FMI names) and ``ranges``
+        (``"arm"`` or ``"vector"``), e.g. the ``Interface`` of the pythonfmu controller slaves;
+        None leaves out the FMI part (the controller math alone, as the tests build it).
+    """
+    check_supported(config)
+    c = config
+    lay = bank_layout(c)
+    lo, up = _sigma_fractions(c)
+    on = {"leakage": c.leakage > 0, "theta_bound": c.theta_bound is not None,
+          "u_max": c.u_max is not None, "dead_zone": c.dead_zone > 0}
+    lines = [
+        "/* controller_config.h - generated by fmu_controller/native_config.py; do not edit.",
+        f" * Controller {c.name!r}: the structure fixed at build time. */",
+        "#ifndef FMU_CONTROLLER_CONTROLLER_CONFIG_H",
+        "#define FMU_CONTROLLER_CONTROLLER_CONFIG_H",
+        "",
+        f"#define CTL_NAME {_c_string(c.name)}",
+        f"#define CTL_N {c.n}",
+        f"#define CTL_P {c.p}",
+        f"#define CTL_K {c.k}",
+        f"#define CTL_NP {c.n * c.p}",
+        f"#define CTL_REACHING {_REACHING[c.reaching]} /* {c.reaching} */",
+        f"#define CTL_IT2 {int(c.fuzzy == 'it2')}",
+        f"#define CTL_N_SETS {c.n_sets}",
+        f"#define CTL_SIGMA_LOWER_FRAC {_c_double(lo)}",
+        f"#define CTL_SIGMA_UPPER_FRAC {_c_double(up)}",
+        f"#define CTL_TYPE_REDUCTION_KM {int(c.type_reduction == 'km')}",
+        "",
+        "/* options */",
+        f"#define CTL_LEAKAGE_ON {int(on['leakage'])}",
+        f"#define CTL_LEAKAGE {_c_double(c.leakage)}",
+        f"#define CTL_HAS_THETA_BOUND {int(on['theta_bound'])}",
+        f"#define CTL_THETA_BOUND {_c_double(c.theta_bound or 0.0)}",
+        f"#define CTL_HAS_U_MAX {int(on['u_max'])}",
+        f"#define CTL_U_MAX {_c_double(c.u_max or 0.0)}",
+        f"#define CTL_DEAD_ZONE_ON {int(on['dead_zone'])}",
+        f"#define CTL_DEAD_ZONE {_c_double(c.dead_zone)}",
+        f"#define CTL_ON_INVALID_HOLD {int(c.on_invalid == 'hold')}",
+        "",
+        "/* the fuzzy bank (bank.py layout): F, G, then a[1..p], b[1..p] */",
+        f"#define CTL_N_BANK_INPUTS {c.n * c.p + c.p}",
+        f"#define CTL_N_SYS {lay['n_sys']}",
+        f"#define CTL_N_ENTRIES {lay['n_entries']}",
+        f"#define CTL_N_FIRE {lay['n_fire']}",
+        f"#define CTL_N_ROWS {lay['n_rows']}",
+        f"#define CTL_L {lay['size']}",
+        f"#define CTL_MAX_RULES {lay['max_rules']}",
+        f"#define CTL_SYS_NIN {_c_list(lay['nin'])}",
+        f"#define CTL_SYS_ROWS {_c_list(lay['rows'])}",
+        f"#define CTL_SYS_RULES {_c_list(lay['rules'])}",
+        f"#define CTL_SYS_ENTRY0 {_c_list(lay['entry0'])}",
+        f"#define CTL_SYS_FIRE0 {_c_list(lay['fire0'])}",
+        f"#define CTL_SYS_ROW0 {_c_list(lay['row0'])}",
+        f"#define CTL_SYS_THETA0 {_c_list(lay['theta0'])}",
+        f"#define CTL_ENTRY_SLOT {_c_list(lay['slot'])}",
+        "",
+    ]
+    if interface is not None:
+        lines += _interface_lines(c, interface) + [""]
+    else:
+        lines += ["#define CTL_HAS_INTERFACE 0", ""]
+    lines += ["#endif /* FMU_CONTROLLER_CONTROLLER_CONFIG_H */", ""]
+    return "\n".join(lines)

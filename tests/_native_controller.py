@@ -1,0 +1,141 @@
+"""Test helpers for the native controller math (``fmu_controller/c/``) through ctypes.
+
+:func:`build_library` renders ``controller_config.h`` for a config, compiles the controller
+sources with the test-only shim ``tests/native_controller/shim.c`` into a shared library
+(``gcc -O2 -fPIC -Wall -Wextra -pedantic -Werror``) and :class:`NativeController` drives it:
+build from a config's tunable values, step, read every output and the whole state, and copy
+the state of a numpy :class:`~fmu_controller.controllers.Controller` into it.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import subprocess
+from pathlib import Path
+
+import numpy as np
+
+from fmu_controller.config import ControllerConfig
+from fmu_controller.native_config import C_SOURCES, render_controller_config
+
+__all__ = ["ROOT", "C_DIR", "CFLAGS", "build_library", "NativeController", "flat_params"]
+
+ROOT = Path(__file__).resolve().parents[1]
+C_DIR = ROOT / "fmu_controller" / "c"
+SHIM = ROOT / "tests" / "native_controller" / "shim.c"
+CFLAGS = ["-std=c99", "-O2", "-fPIC", "-Wall", "-Wextra", "-pedantic", "-Werror",
+          "-ffp-contract=off"]
+
+_D = ctypes.POINTER(ctypes.c_double)
+
+
+def build_library(config: ControllerConfig, folder: Path, cc: str = "gcc",
+                  extra: tuple[str, ...] = ()) -> Path:
+    """Compile the controller math for ``config`` plus the shim into ``folder/libctl.so``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "controller_config.h").write_text(render_controller_config(config))
+    sources = [str(C_DIR / s) for s in C_SOURCES if s != "controller_model.c"] + [str(SHIM)]
+    lib = folder / "libctl.so"
+    cmd = [cc, *CFLAGS, *extra, "-shared", f"-I{folder}", f"-I{C_DIR}", *sources, "-lm",
+           "-o", str(lib)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed:\n{proc.stderr}")
+    return lib
+
+
+def _vec(values, n: int) -> list[float]:
+    v = [float(x) for x in values][:n]
+    return v + [0.0] * (n - len(v))
+
+
+def flat_params(c: ControllerConfig) -> list[float]:
+    """The doubles of ``ControllerParams`` (controller.h) for ``c``, in field order."""
+    p, k = c.p, c.k
+    gg = [float(x) for row in c.gamma_g for x in row]
+    g0 = [float(x) for row in c.g_hat0 for x in row]
+    return (_vec(c.lam, p) + _vec(c.gamma_f, p) + gg + _vec(c.gamma_a, p) + _vec(c.gamma_b, p)
+            + _vec(c.alpha, p) + _vec(c.beta, p) + _vec(c.mu, p) + g0
+            + _vec(c.state_radius, c.n * p) + _vec(c.s_radius, p))
+
+
+def _arr(values) -> ctypes.Array:
+    a = np.ascontiguousarray(values, dtype=float)
+    return (ctypes.c_double * max(a.size, 1))(*a.ravel().tolist())
+
+
+class NativeController:
+    """One native controller instance in a ctypes buffer (the struct has no pointers)."""
+
+    def __init__(self, lib_path: Path, config: ControllerConfig) -> None:
+        self.lib = lib = ctypes.CDLL(str(lib_path))
+        self.config = config
+        lay = (ctypes.c_long * 7)()
+        lib.shim_layout(lay)
+        self.n, self.p, self.k, self.size, self.rows, n_params, nbytes = list(lay)
+        params = flat_params(config)
+        if len(params) != n_params:
+            raise RuntimeError(f"ControllerParams has {n_params} doubles, expected "
+                               f"{len(params)}")
+        self.buf = ctypes.create_string_buffer(nbytes)
+        lib.shim_step.restype = ctypes.c_int
+        lib.shim_step.argtypes = [ctypes.c_void_p, ctypes.c_double, _D, _D, _D]
+        lib.shim_time_steps.restype = ctypes.c_int
+        lib.shim_time_steps.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_int, _D, _D,
+                                        ctypes.c_double]
+        lib.shim_set_state.argtypes = [ctypes.c_void_p, _D, _D, _D, _D, ctypes.c_double,
+                                       ctypes.c_int, ctypes.c_void_p]
+        lib.shim_init(self.buf, _arr(params))
+        self._fail = (ctypes.c_double * 2)()
+
+    def reset(self) -> None:
+        self.lib.shim_reset(self.buf)
+
+    def step(self, t: float, x, ref) -> tuple[int, int, float]:
+        """``(status, failure index, failure value)`` of one step."""
+        st = self.lib.shim_step(self.buf, float(t), _arr(x), _arr(ref), self._fail)
+        return st, int(self._fail[0]), float(self._fail[1])
+
+    def outputs(self) -> dict[str, np.ndarray]:
+        p, k = self.p, self.k
+        u, s, e = (ctypes.c_double * k)(), (ctypes.c_double * p)(), (ctypes.c_double * p)()
+        y = (ctypes.c_double * self.rows)()
+        ga, gb = (ctypes.c_double * p)(), (ctypes.c_double * p)()
+        z, sg = (ctypes.c_double * p)(), (ctypes.c_double * p)()
+        sc = (ctypes.c_double * 5)()
+        self.lib.shim_outputs(self.buf, u, s, e, y, ga, gb, z, sg, sc)
+        th, rt = (ctypes.c_double * self.size)(), (ctypes.c_double * self.size)()
+        xi, th0 = (ctypes.c_double * self.size)(), (ctypes.c_double * self.size)()
+        self.lib.shim_params_out(self.buf, th, rt, xi, th0)
+        out = {name: np.array(a[:]) for name, a in (("u", u), ("s", s), ("e", e), ("y", y),
+                                                    ("gain_a", ga), ("gain_b", gb), ("z", z),
+                                                    ("sign_s", sg), ("theta", th), ("rate", rt),
+                                                    ("xi", xi), ("theta0", th0))}
+        out.update(t=sc[0], has_t=bool(sc[1]), sigma_min=sc[2], clipped_count=int(sc[3]),
+                   steps=int(sc[4]))
+        return out
+
+    def copy_state_from(self, ctrl, warm: bool = True) -> None:
+        """Make this controller's state that of the numpy ``ctrl`` (its KM warm start too,
+        unless ``warm`` is False or it has none)."""
+        mask_arg = None
+        bank = ctrl.bank
+        if warm and bank._mask is not None:
+            flat = np.zeros(2 * self.size, dtype=np.uint8)
+            m = np.asarray(bank._mask, dtype=np.uint8)
+            for sys_ in bank.systems:
+                sl = bank.system_slice(sys_.name)
+                for r in range(sys_.n_rows):
+                    off = sl.start + r * sys_.n_rules
+                    mr = sys_.n_rules
+                    flat[2 * off: 2 * off + mr] = m[0, off: off + mr]
+                    flat[2 * off + mr: 2 * off + 2 * mr] = m[1, off: off + mr]
+            self._mask_buf = (ctypes.c_ubyte * flat.size)(*flat.tolist())
+            mask_arg = ctypes.cast(self._mask_buf, ctypes.c_void_p)
+        self.lib.shim_set_state(self.buf, _arr(ctrl.theta), _arr(ctrl._rate), _arr(ctrl._z),
+                                _arr(ctrl._sign_s), 0.0 if ctrl.t is None else float(ctrl.t),
+                                0 if ctrl.t is None else 1, mask_arg)
+
+    def time_steps(self, n: int, x: np.ndarray, ref: np.ndarray, h: float) -> int:
+        """Run ``n`` steps in the C loop of the shim on the rows of ``x``, ``ref`` (cycled)."""
+        return self.lib.shim_time_steps(self.buf, n, len(x), _arr(x), _arr(ref), h)
