@@ -293,9 +293,16 @@ def main(argv: list[str] | None = None) -> int:
                     help="build only these standard FMUs")
     ap.add_argument("--config", help="TOML file of a controller for another system of the class")
     ap.add_argument("--name", help="FMU name for --config (default: [fmu] name in the TOML)")
+    ap.add_argument("--native", action="store_true", help="native C FMUs instead (FMI 2.0 in "
+                    "DIR/native/, FMI 3.0 in DIR/native-fmi3/; fmu_export/native_build.py)")
+    ap.add_argument("--fmi", default="2", help="with --native: FMI version 2, 3 or 2,3")
     args = ap.parse_args(argv)
     try:
-        if args.config:
+        if args.native:
+            from fmu_export.native_build import main_native
+
+            paths = main_native(args.out, args.only, args.fmi, args.config, args.name)
+        elif args.config:
             config = load_toml(args.config)
             name = args.name or config.get("fmu", {}).get("name")
             if not name:

@@ -1,0 +1,141 @@
+/* arm_model.c - the TwoLinkArm FMU's model file (model.h): mirrors the TwoLinkArm slave of
+ * fmu_plant/fmu_slaves.py over arm.c (parameter checks in the same order with the same
+ * messages, the start state published before the first step, one zero-order-hold advance per
+ * communication step). */
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "arm.h"
+#include "model.h"
+
+/* A bound on the internal steps of one communication step (the run stays bounded). */
+#define ARM_MAX_SUBSTEPS 10000000L
+
+typedef struct {
+    ArmConstants k;
+    int integrator; /* ArmIntegrator */
+    int pad_;
+    double substep;
+    double x[4];
+    double t;
+} ArmData;
+
+static const int X_INDEX[4] = {R_q_1, R_q_2, R_dq_1, R_dq_2};
+static const int X0_INDEX[4] = {R_q0_1, R_q0_2, R_dq0_1, R_dq0_2};
+static const char *const X_NAMES[4] = {"q[1]", "q[2]", "dq[1]", "dq[2]"};
+static const char *const X0_NAMES[4] = {"q0[1]", "q0[2]", "dq0[1]", "dq0[2]"};
+
+size_t model_data_size(void) { return sizeof(ArmData); }
+
+static void publish_start(ModelValues *v)
+{
+    int i;
+    for (i = 0; i < 4; i++) v->real[X_INDEX[i]] = v->real[X0_INDEX[i]];
+}
+
+ModelStatus model_initialize(void *data, ModelValues *values, double start_time,
+                             const ModelLogger *logger)
+{
+    ArmData *d = (ArmData *)data;
+    const double *r = values->real;
+    const char *integrator = values->string[S_integrator];
+    ArmParams p;
+    char text[32], message[512];
+    int i;
+    publish_start(values);
+    for (i = 0; i < 4; i++)
+        if (!isfinite(r[X0_INDEX[i]])) {
+            arm_format_real(text, sizeof text, r[X0_INDEX[i]]);
+            model_log(logger, MODEL_ERROR, "initialization failed: parameter %s = %s is not "
+                      "finite", X0_NAMES[i], text);
+            return MODEL_ERROR;
+        }
+    if (!(isfinite(r[R_substep]) && r[R_substep] > 0.0)) {
+        arm_format_real(text, sizeof text, r[R_substep]);
+        model_log(logger, MODEL_ERROR, "initialization failed: parameter substep = %s is out "
+                  "of range: must be finite and > 0", text);
+        return MODEL_ERROR;
+    }
+    if (strcmp(integrator, "dp5") == 0) {
+        d->integrator = ARM_DP5;
+    } else if (strcmp(integrator, "rk4") == 0) {
+        d->integrator = ARM_RK4;
+    } else {
+        model_log(logger, MODEL_ERROR, "initialization failed: parameter integrator = '%s' is "
+                  "out of range: must be one of ['dp5', 'rk4']", integrator);
+        return MODEL_ERROR;
+    }
+    p.m1 = r[R_m1];
+    p.m2 = r[R_m2];
+    p.l1 = r[R_l1];
+    p.l2 = r[R_l2];
+    p.g = r[R_g];
+    p.mass_variation = values->boolean[B_mass_variation];
+    p.dm1 = r[R_dm1];
+    p.dm2 = r[R_dm2];
+    p.mass_freq = r[R_mass_freq];
+    p.disturbance = values->boolean[B_disturbance];
+    p.d_amp[0] = r[R_d_amp_1];
+    p.d_amp[1] = r[R_d_amp_2];
+    p.d_freq = r[R_d_freq];
+    p.d_vel[0] = r[R_d_vel_1];
+    p.d_vel[1] = r[R_d_vel_2];
+    p.d_pos[0] = r[R_d_pos_1];
+    p.d_pos[1] = r[R_d_pos_2];
+    p.coriolis_paper = values->boolean[B_coriolis_paper];
+    if (arm_params_check(&p, message, sizeof message)) {
+        model_log(logger, MODEL_ERROR, "initialization failed: parameter out of range: %s",
+                  message);
+        return MODEL_ERROR;
+    }
+    arm_constants(&p, &d->k);
+    d->substep = r[R_substep];
+    for (i = 0; i < 4; i++) d->x[i] = r[X0_INDEX[i]];
+    d->t = start_time;
+    return MODEL_OK;
+}
+
+ModelStatus model_do_step(void *data, ModelValues *values, double t, double h,
+                          const ModelLogger *logger)
+{
+    ArmData *d = (ArmData *)data;
+    const double u1 = values->real[R_u_1], u2 = values->real[R_u_2];
+    char a[32], b[32], c[32];
+    double x[4];
+    long n;
+    int i;
+    if (!isfinite(u1) || !isfinite(u2)) {
+        arm_format_real(a, sizeof a, t);
+        arm_format_real(b, sizeof b, isfinite(u1) ? u2 : u1);
+        model_log(logger, MODEL_DISCARD, "t = %s: input %s = %s is not finite", a,
+                  isfinite(u1) ? "u[2]" : "u[1]", b);
+        return MODEL_DISCARD;
+    }
+    n = arm_n_substeps(h, d->substep, ARM_MAX_SUBSTEPS);
+    if (n < 0) {
+        arm_format_real(a, sizeof a, h);
+        arm_format_real(b, sizeof b, d->substep);
+        model_log(logger, MODEL_DISCARD, "communication step %s with substep = %s needs more "
+                  "than %ld internal steps", a, b, ARM_MAX_SUBSTEPS);
+        return MODEL_DISCARD;
+    }
+    memcpy(x, d->x, sizeof x);
+    if (d->integrator == ARM_RK4) arm_rk4(t, h, n, x, u1, u2, &d->k);
+    else arm_dp5(t, h, n, x, u1, u2, &d->k);
+    for (i = 0; i < 4; i++)
+        if (!isfinite(x[i])) {
+            arm_format_real(a, sizeof a, t);
+            arm_format_real(b, sizeof b, t + h);
+            arm_format_real(c, sizeof c, x[i]);
+            model_log(logger, MODEL_DISCARD, "t = %s: the arm state diverged (non-finite) in "
+                      "[%s, %s] with u = [%.17g, %.17g] from x = [%.17g, %.17g, %.17g, %.17g]: "
+                      "reached %s = %s", a, a, b, u1, u2, d->x[0], d->x[1], d->x[2], d->x[3],
+                      X_NAMES[i], c);
+            return MODEL_DISCARD;
+        }
+    memcpy(d->x, x, sizeof x);
+    d->t = t + h;
+    for (i = 0; i < 4; i++) values->real[X_INDEX[i]] = x[i];
+    return MODEL_OK;
+}

@@ -1,0 +1,78 @@
+/* reference_model.c - the Reference FMU's model file (model.h): mirrors the Reference slave of
+ * fmu_plant/fmu_slaves.py over reference.c. The outputs are published at the start time at
+ * initialization (and before it, whenever the parameters allow) and at the end of each step,
+ * t_(k+1) = t0 + (k + 1) h0 on the host's grid (the master's own point, as the slave's
+ * _end_time does). */
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "model.h"
+#include "reference.h"
+
+#define REF_P R_amplitude_LEN
+#define REF_GRID_TOLERANCE 1e-6 /* FMU_GRID_TOLERANCE of the glue */
+
+typedef struct {
+    double t0;
+    double h0; /* the first step size (0: none yet) */
+    double amplitude[REF_P], omega[REF_P], phase[REF_P], offset[REF_P];
+} ReferenceData;
+
+static const char *const PARAM_NAMES[4] = {"amplitude", "omega", "phase", "offset"};
+
+size_t model_data_size(void) { return sizeof(ReferenceData); }
+
+static void publish(const ReferenceData *d, ModelValues *v, double t)
+{
+    double out[3 * REF_P];
+    int i;
+    reference_values(REF_P, d->amplitude, d->omega, d->phase, d->offset, t, out);
+    for (i = 0; i < REF_P; i++) {
+        v->real[R_q_ref + i] = out[i];
+        v->real[R_dq_ref + i] = out[REF_P + i];
+        v->real[R_ddq_ref + i] = out[2 * REF_P + i];
+    }
+}
+
+ModelStatus model_initialize(void *data, ModelValues *values, double start_time,
+                             const ModelLogger *logger)
+{
+    ReferenceData *d = (ReferenceData *)data;
+    const int first[4] = {R_amplitude, R_omega, R_phase, R_offset};
+    double *dest[4];
+    int j, i;
+    dest[0] = d->amplitude;
+    dest[1] = d->omega;
+    dest[2] = d->phase;
+    dest[3] = d->offset;
+    for (j = 0; j < 4; j++)
+        for (i = 0; i < REF_P; i++) {
+            const double v = values->real[first[j] + i];
+            if (!isfinite(v)) {
+                model_log(logger, MODEL_ERROR, "initialization failed: parameter %s[%d] = %s "
+                          "is not finite", PARAM_NAMES[j], i + 1,
+                          isnan(v) ? "nan" : (v > 0 ? "inf" : "-inf"));
+                return MODEL_ERROR;
+            }
+            dest[j][i] = v;
+        }
+    d->t0 = start_time;
+    d->h0 = 0.0;
+    publish(d, values, start_time);
+    return MODEL_OK;
+}
+
+ModelStatus model_do_step(void *data, ModelValues *values, double t, double h,
+                          const ModelLogger *logger)
+{
+    ReferenceData *d = (ReferenceData *)data;
+    double end = t + h, k;
+    (void)logger;
+    if (!(d->h0 > 0.0)) d->h0 = h;
+    k = floor((end - d->t0) / d->h0 + 0.5);
+    if (k >= 0.0 && fabs(end - (d->t0 + k * d->h0)) <= REF_GRID_TOLERANCE * d->h0)
+        end = d->t0 + k * d->h0;
+    publish(d, values, end);
+    return MODEL_OK;
+}
