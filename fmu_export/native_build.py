@@ -147,12 +147,10 @@ def _pythonfmu_descriptions(jobs: Sequence[tuple[str, dict[str, Any] | None]],
 
 def _model_files(name: str, config: dict[str, Any] | None) -> list[Path]:
     if config is not None or name in _CONTROLLERS:
+        from fmu_controller import native_config
+
         folder = ROOT / "fmu_controller" / "c"
-        files = sorted(p for p in folder.iterdir() if p.suffix in (".c", ".h"))
-        if not (folder / "controller_model.c").is_file():
-            raise ValueError(f"{name}: the native controller model file "
-                             "fmu_controller/c/controller_model.c does not exist yet")
-        return files
+        return [folder / f for f in (*native_config.C_HEADERS, *native_config.C_SOURCES)]
     if name not in NATIVE_FMUS:
         raise ValueError(f"unknown native FMU {name!r}; known: {sorted(NATIVE_FMUS)} "
                          "(or a controller --config)")
@@ -160,10 +158,21 @@ def _model_files(name: str, config: dict[str, Any] | None) -> list[Path]:
 
 
 def _controller_header(name: str, config: dict[str, Any] | None) -> str:
-    """``controller_config.h`` of a controller FMU (fmu_controller/native_config.py)."""
-    from fmu_controller import native_config
+    """``controller_config.h`` of a controller FMU: the structure of its configuration (the
+    paper's for IT2AFSTC/FSTC/FSMC, else the TOML's) and its FMI interface, rendered by
+    ``fmu_controller/native_config.py``; ValueError for a structure the C code lacks."""
+    from fmu_controller import config as controllers
+    from fmu_controller import fmu_slaves, native_config
 
-    return native_config.render_controller_config(name, config)
+    if config is None:
+        cfg = controllers.paper_config(getattr(fmu_slaves, name).config_name)
+        iface = fmu_slaves.ARM_INTERFACE
+    else:
+        if "controller" not in config:
+            raise ValueError("the controller TOML has no [controller] table")
+        cfg = controllers.config_from_dict(dict(config["controller"]))
+        iface = fmu_slaves._interface_from_config(config, cfg.n, cfg.p, cfg.k)
+    return native_config.render_controller_config(cfg, iface)
 
 
 def native_sources(name: str, model_description: bytes, fmi_version: int,
