@@ -10,15 +10,20 @@ the state of a numpy :class:`~fmu_controller.controllers.Controller` into it.
 from __future__ import annotations
 
 import ctypes
+import importlib.util
+import json
 import subprocess
+import sys
 from pathlib import Path
+from xml.etree import ElementTree as ET
 
 import numpy as np
 
 from fmu_controller.config import ControllerConfig
 from fmu_controller.native_config import C_SOURCES, render_controller_config
 
-__all__ = ["ROOT", "C_DIR", "CFLAGS", "build_library", "NativeController", "flat_params"]
+__all__ = ["ROOT", "C_DIR", "CFLAGS", "build_library", "NativeController", "flat_params",
+           "slave_description", "build_model_library", "NativeModel"]
 
 ROOT = Path(__file__).resolve().parents[1]
 C_DIR = ROOT / "fmu_controller" / "c"
@@ -51,7 +56,7 @@ def _vec(values, n: int) -> list[float]:
 
 def flat_params(c: ControllerConfig) -> list[float]:
     """The doubles of ``ControllerParams`` (controller.h) for ``c``, in field order."""
-    p, k = c.p, c.k
+    p = c.p
     gg = [float(x) for row in c.gamma_g for x in row]
     g0 = [float(x) for row in c.g_hat0 for x in row]
     return (_vec(c.lam, p) + _vec(c.gamma_f, p) + gg + _vec(c.gamma_a, p) + _vec(c.gamma_b, p)
@@ -139,3 +144,101 @@ class NativeController:
     def time_steps(self, n: int, x: np.ndarray, ref: np.ndarray, h: float) -> int:
         """Run ``n`` steps in the C loop of the shim on the rows of ``x``, ``ref`` (cycled)."""
         return self.lib.shim_time_steps(self.buf, n, len(x), _arr(x), _arr(ref), h)
+
+
+# --- the model file (controller_model.c) at the model.h level ------------------------------
+
+MODEL_SHIM = ROOT / "tests" / "native_controller" / "model_shim.c"
+EXPORT_C = ROOT / "fmu_export" / "c"
+
+
+def _native_variables():
+    """fmu_export.native_variables, loaded from its file (fmu_export may not be installed)."""
+    spec = importlib.util.spec_from_file_location(
+        "_native_variables", ROOT / "fmu_export" / "native_variables.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault("_native_variables", mod)
+    spec.loader.exec_module(sys.modules["_native_variables"])
+    return sys.modules["_native_variables"]
+
+
+def _slave_module():
+    try:
+        from fmu_export import fmu_slaves  # the layout of issue 9
+    except ImportError:
+        from fmu_controller import fmu_slaves
+    return fmu_slaves
+
+
+def slave_description(name: str, toml: dict | None = None):
+    """``(model description XML, interface, ControllerConfig)`` of the pythonfmu controller
+    slave ``name`` (IT2AFSTC, FSTC, FSMC) or of a generic one from a parsed TOML."""
+    fs = _slave_module()
+    if toml is None:
+        cls = getattr(fs, name)
+    else:
+        cls = type(name, (fs.GenericController,), {"fmu_config": json.dumps(toml)})
+    slave = cls(instance_name="native-test")
+    return ET.tostring(slave.to_xml()), slave.iface, slave.cfg0
+
+
+def build_model_library(name: str, folder: Path, toml: dict | None = None) -> tuple[Path, list]:
+    """Compile controller_model.c for slave ``name`` with the model shim; return the library
+    and the variables (``fmu_export.native_variables.NativeVariable``)."""
+    nv = _native_variables()
+    xml, iface, cfg = slave_description(name, toml)
+    variables = nv.parse_variables(xml)
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "model_variables.h").write_text(nv.variables_header(variables, name, "{test}"))
+    (folder / "model_variables.c").write_text(nv.variables_source(variables))
+    (folder / "controller_config.h").write_text(render_controller_config(cfg, iface))
+    sources = [str(C_DIR / s) for s in C_SOURCES] + [str(folder / "model_variables.c"),
+                                                     str(MODEL_SHIM)]
+    lib = folder / "libmodel.so"
+    cmd = ["gcc", *CFLAGS, "-shared", f"-I{folder}", f"-I{C_DIR}", f"-I{EXPORT_C}", *sources,
+           "-lm", "-o", str(lib)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed:\n{proc.stderr}")
+    return lib, variables
+
+
+class NativeModel:
+    """The value arrays and the data block of one model instance, driven through the shim."""
+
+    def __init__(self, lib_path: Path, variables: list) -> None:
+        self.lib = lib = ctypes.CDLL(str(lib_path))
+        for fn in ("mshim_values_size", "mshim_data_size"):
+            getattr(lib, fn).restype = ctypes.c_size_t
+        lib.mshim_get_real.restype = ctypes.c_double
+        lib.mshim_set_real.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_double]
+        lib.mshim_get_real.argtypes = [ctypes.c_void_p, ctypes.c_int]
+        lib.mshim_get_integer.argtypes = [ctypes.c_void_p, ctypes.c_int]
+        lib.mshim_initialize.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double,
+                                         ctypes.c_char_p, ctypes.c_size_t]
+        lib.mshim_do_step.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double,
+                                      ctypes.c_double, ctypes.c_char_p, ctypes.c_size_t]
+        self.index = {v.name: (v.type, v.index) for v in variables}
+        self.values = ctypes.create_string_buffer(lib.mshim_values_size())
+        self.data = ctypes.create_string_buffer(lib.mshim_data_size())
+        self.log = ctypes.create_string_buffer(8192)
+        lib.mshim_values_start(self.values)
+
+    def set(self, name: str, x: float) -> None:
+        type_, idx = self.index[name]
+        assert type_ == "Real", name
+        self.lib.mshim_set_real(self.values, idx, float(x))
+
+    def get(self, name: str):
+        type_, idx = self.index[name]
+        if type_ == "Integer":
+            return self.lib.mshim_get_integer(self.values, idx)
+        return self.lib.mshim_get_real(self.values, idx)
+
+    def initialize(self, t: float = 0.0) -> tuple[int, str]:
+        st = self.lib.mshim_initialize(self.data, self.values, t, self.log, len(self.log))
+        return st, self.log.value.decode()
+
+    def do_step(self, t: float, h: float) -> tuple[int, str]:
+        st = self.lib.mshim_do_step(self.data, self.values, t, h, self.log, len(self.log))
+        return st, self.log.value.decode()

@@ -6,6 +6,7 @@
 
 /* --- tiny algebra ------------------------------------------------------------------------ */
 
+#if CTL_P == 2 && CTL_K == 2
 /* controllers._pinv_2x2: closed-form G^-1 v of G = [[a, b], [c, d]] and sigma_min; returns 0
  * (use the SVD) when G is too close to singular for the inverse. */
 static int pinv_2x2(double a, double b, double c, double d, double v1, double v2,
@@ -24,7 +25,9 @@ static int pinv_2x2(double a, double b, double c, double d, double v1, double v2
     }
     return 0;
 }
+#endif
 
+#if !(CTL_P == 1 && CTL_K == 1)
 /* One-sided (Hestenes) Jacobi on the rows of G: W = G^T V with orthogonal columns w_i, so
  * G = V diag(sigma) (W diag(1/sigma))^T and G^+ v = sum_i w_i (V^T v)_i / sigma_i^2 over
  * sigma_i > rcond sigma_max (numpy.linalg.pinv's cutoff). sigma (p values, unsorted). */
@@ -87,6 +90,7 @@ static double min_of(const double *a, int n)
             m = a[i];
     return m;
 }
+#endif
 
 /* controllers.pinv_apply (the SVD path of numpy.linalg.pinv; a 1 x 1 G as numpy's SVD gives
  * it: (1 / g) v). */
