@@ -219,13 +219,15 @@ def write_plan(path: Path, ssp: Path, fmi: int = 2, platform: str = "linux64",
 
 @dataclass
 class HostResult:
-    """What the C host printed: exit code, periods done, final values, checksum, wall time."""
+    """What the C host printed: exit code, periods done, final values, checksum, wall and
+    processor time of the stepping loop."""
 
     returncode: int
     steps: int
     final: dict[str, float]
     checksum: str
     wall_s: float
+    cpu_s: float
     stdout: str
     stderr: str
 
@@ -249,7 +251,7 @@ def run_host(cmd: Sequence[str], plan: Path, env: Mapping[str, str] | None = Non
     """Run the host (``cmd`` + the plan) in a subprocess and parse what it printed."""
     proc = subprocess.run([*map(str, cmd), str(plan)], capture_output=True, text=True,
                           env=dict(env) if env is not None else clean_env(), timeout=timeout)
-    steps, final, checksum, wall = -1, {}, "", float("nan")
+    steps, final, checksum, wall, cpu = -1, {}, "", float("nan"), float("nan")
     for ln in proc.stdout.splitlines():
         parts = ln.strip().split()
         if not parts:
@@ -262,7 +264,10 @@ def run_host(cmd: Sequence[str], plan: Path, env: Mapping[str, str] | None = Non
             checksum = parts[1]
         elif parts[0] == "WALL_S":
             wall = float(parts[1])
-    return HostResult(proc.returncode, steps, final, checksum, wall, proc.stdout, proc.stderr)
+        elif parts[0] == "CPU_S":
+            cpu = float(parts[1])
+    return HostResult(proc.returncode, steps, final, checksum, wall, cpu, proc.stdout,
+                      proc.stderr)
 
 
 def read_csv(path: Path) -> dict[str, Any]:

@@ -355,10 +355,13 @@ def _compile_sanitized(fmu: Path, dest: Path) -> tuple[Path, object]:
 
     d = extract(fmu, dest)
     md = read_model_description(str(d))
-    srcs = [d / "sources" / f for f in md.coSimulation.sourceFiles]
+    from xml.etree import ElementTree as ET
+
+    root = ET.parse(d / "modelDescription.xml").getroot()
+    srcs = [d / "sources" / f.get("name") for f in root.iterfind("CoSimulation/SourceFiles/File")]
     assert srcs, f"{fmu.name}: no SourceFiles in the model description"
     exe = dest / f"{fmu.stem}_asan"
-    cmd = ["gcc", "-std=c99", "-O1", "-g", "-fno-omit-frame-pointer",
+    cmd = ["gcc", "-std=c99", "-O1", "-g", "-fno-omit-frame-pointer", "-ffp-contract=off",
            "-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-Wall", "-Wextra",
            f"-I{d / 'sources'}", f"-I{fmpy_include()}", str(BAD_INPUT_SRC), *map(str, srcs),
            "-lm", "-o", str(exe)]

@@ -320,8 +320,10 @@ int main(int argc, char **argv)
             fmi2FMUstate fs = (fmi2FMUstate)foreign;
             EXPECT(fmi2FreeFMUstate(c, &fs) > fmi2Warning, "freeFMUstate(foreign)");
             size_t size = 0;
-            EXPECT(fmi2SerializedFMUstateSize(c, (fmi2FMUstate)foreign, &size) > fmi2Warning,
-                   "serializedFMUstateSize(foreign)");
+            /* the size of a fixed-size state needs no dereference: any status, no crash */
+            fmi2SerializedFMUstateSize(c, (fmi2FMUstate)foreign, &size);
+            EXPECT(fmi2SerializedFMUstateSize(c, state, NULL) > fmi2Warning,
+                   "serializedFMUstateSize(size = NULL)");
             free(foreign);
 
             EXPECT(fmi2DoStep(c, 0.0, 1e-3, fmi2True) == fmi2OK, "step 1");

@@ -30,7 +30,8 @@
  *
  * Output on stdout: "STEPS k" (periods done), "FINAL name value" per recorded variable
  * (%.17g), "CHECKSUM x" (FNV-1a 64 over the bytes of every recorded double, rows 0..k) and
- * "WALL_S x" (the stepping loop only). Messages of the FMUs' loggers go to stderr.
+ * "WALL_S x" / "CPU_S x" (wall-clock / processor time of the stepping loop; on Windows clock()
+ * is wall-clock time too). Messages of the FMUs' loggers go to stderr.
  * Exit 0 when every call returned OK (FMI 2: also fmi2Warning), 2 when a doStep returned
  * Discard, 1 otherwise (bad plan, missing library/symbol, failed call). Every instance and
  * library is freed and main returns normally in every case after the plan was read.
@@ -48,6 +49,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "fmi2Functions.h"
 #include "fmi3Functions.h"
@@ -688,6 +690,7 @@ static int run(const Plan *p)
 
     rc = 0;
     double w0 = now_s();
+    clock_t c0 = clock();
     for (k = 0; k < p->steps; k++) {
         const double t = p->t0 + (double)k * p->h;
         for (int i = 0; i < p->n_units && !rc; i++) {
@@ -707,10 +710,12 @@ static int run(const Plan *p)
         RECORD(p->t0 + (double)(k + 1) * p->h);
     }
     wall = now_s() - w0;
+    double cpu = (double)(clock() - c0) / CLOCKS_PER_SEC;
     printf("STEPS %ld\n", k);
     for (size_t r = 0; r < p->n_recs; r++) printf("FINAL %s %.17g\n", p->recs[r].name, row[r]);
     printf("CHECKSUM %016llx\n", (unsigned long long)checksum);
     printf("WALL_S %.9f\n", wall);
+    printf("CPU_S %.9f\n", cpu);
     goto cleanup;
 
 init_failed:
