@@ -6,10 +6,12 @@
 * one native IT2-AFSTC step (``bench.native_cases.native_controller_step_cases`` when that
   module is there: its rows are passed on as they are);
 * the paper IT2-AFSTC run, 20 s at 1 ms, under this project's master through the native FMUs
-  and through the pythonfmu FMUs (``Master.run`` stepping loop, median of ``repeats``);
+  and through the pythonfmu FMUs (``Master.run`` stepping loop, median of ``repeats``; and the
+  processor time of the whole ``run`` call, which a loaded machine does not inflate);
 * the pure C loop: the plain C host ``tests/c_host/loop_host.c`` (no Python in the process)
   on the native FMUs, the same 20 s run with every Real output recorded and no CSV written
-  (the host's own clock around its stepping loop; and the whole process, start to exit);
+  (the host's own clocks, wall and processor time, around its stepping loop; and the whole
+  process, start to exit);
 * a campaign (``bench.campaign_cases.SPEC``: 16 runs x 10 s, 2 workers) with the native FMU
   folder against the same spec with the pythonfmu folder: runs per minute.
 """
@@ -48,13 +50,17 @@ def native_fmu_dir(workdir: Path) -> Path:
     return out / "native"
 
 
-def _master_wall(ssp: Path, t_end: float, h: float) -> float:
+def _master_wall(ssp: Path, t_end: float, h: float) -> tuple[float, float]:
+    """(stepping wall time, processor time of the whole ``run`` call) in seconds."""
     from cosim.master import Master
 
-    res = Master(ssp, step=h).run(stop_time=t_end)
+    m = Master(ssp, step=h)
+    c0 = time.process_time()
+    res = m.run(stop_time=t_end)
+    cpu = time.process_time() - c0
     if not res.ok:
         raise RuntimeError(res.error)
-    return res.wall_s
+    return res.wall_s, cpu
 
 
 def bench_paper_native(workdir: Path, t_end: float = 20.0, h: float = 1e-3,
@@ -65,13 +71,19 @@ def bench_paper_native(workdir: Path, t_end: float = 20.0, h: float = 1e-3,
     workdir = Path(workdir)
     ssp_n = paper_ssp(workdir / "paper_native", "IT2-AFSTC", native_fmu_dir(workdir))
     ssp_p = paper_ssp(workdir / "paper_python", "IT2-AFSTC", python_fmu_dir(workdir))
-    nat, py = [], []
+    nat, py, nat_cpu, py_cpu = [], [], [], []
     for _ in range(repeats):  # interleaved: both see the same machine load
-        nat.append(_master_wall(ssp_n, t_end, h))
-        py.append(_master_wall(ssp_p, t_end, h))
+        w, c = _master_wall(ssp_n, t_end, h)
+        nat.append(w)
+        nat_cpu.append(c)
+        w, c = _master_wall(ssp_p, t_end, h)
+        py.append(w)
+        py_cpu.append(c)
     n, p = statistics.median(nat), statistics.median(py)
     periods = int(round(t_end / h))
     return {"native_s": round(n, 4), "pythonfmu_s": round(p, 4), "speedup": round(p / n, 2),
+            "native_cpu_s": round(statistics.median(nat_cpu), 4),
+            "pythonfmu_cpu_s": round(statistics.median(py_cpu), 4),
             "native_us_per_period": round(n / periods * 1e6, 2),
             "native_range_s": [round(min(nat), 4), round(max(nat), 4)],
             "pythonfmu_range_s": [round(min(py), 4), round(max(py), 4)], "repeats": repeats}
@@ -97,7 +109,7 @@ def bench_c_loop(workdir: Path, t_end: float = 20.0, h: float = 1e-3,
     host = ns.compile_host(workdir / "c_host")
     plan = workdir / "c_loop_plan.txt"
     ns.write_plan(plan, ssp, steps=int(round(t_end / h)), step=h)
-    loop, proc = [], []
+    loop, cpu, proc = [], [], []
     for _ in range(repeats):
         t0 = time.perf_counter()
         r = ns.run_host([host], plan, timeout=120)
@@ -105,8 +117,10 @@ def bench_c_loop(workdir: Path, t_end: float = 20.0, h: float = 1e-3,
         if r.returncode != 0:
             raise RuntimeError(f"C host failed: {r.stderr[-2000:]}")
         loop.append(r.wall_s)
+        cpu.append(r.cpu_s)
     periods = int(round(t_end / h))
     return {"loop_s": round(statistics.median(loop), 4),
+            "loop_cpu_s": round(statistics.median(cpu), 4),
             "process_s": round(statistics.median(proc), 4),
             "us_per_period": round(statistics.median(loop) / periods * 1e6, 3),
             "loop_range_s": [round(min(loop), 4), round(max(loop), 4)], "repeats": repeats}
