@@ -84,7 +84,7 @@ int bank_evaluate(FuzzyBank *bank, const double v[CTL_N_BANK_INPUTS],
         const double *wu = w_upper + SYS_FIRE0[s];
 #if !CTL_IT2
         /* up / spread(row_sums(up)); the sum is the same for every row of the system */
-        const double den = tr_reduceat_sum(wu, m);
+        const double inv = 1.0 / tr_reduceat_sum(wu, m); /* w / sum w as w * (1 / sum w) */
         (void)wl;
 #endif
         for (r = 0; r < BANK_SYS_ROWS[s]; ++r) {
@@ -96,7 +96,7 @@ int bank_evaluate(FuzzyBank *bank, const double v[CTL_N_BANK_INPUTS],
                 status = -1;
 #else
             for (j = 0; j < m; ++j) {
-                xi[off + j] = wu[j] / den;
+                xi[off + j] = wu[j] * inv;
                 work[j] = theta[off + j] * xi[off + j];
             }
             y[row] = tr_reduceat_sum(work, m);

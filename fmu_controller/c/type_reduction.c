@@ -80,7 +80,7 @@ int tr_km_row(const double *w_lower, const double *w_upper, const double *theta,
               unsigned char *mask, int warm, int max_iter, double *y, double *xi,
               double *work)
 {
-    double amax = 0.0, tol, y_l, y_r, den_l, den_r;
+    double amax = 0.0, tol, y_l, y_r, den_l, den_r, half;
     double *ww = work, *tw = work + m;
     int j;
     for (j = 0; j < m; ++j) {
@@ -100,14 +100,18 @@ int tr_km_row(const double *w_lower, const double *w_upper, const double *theta,
         for (j = 0; j < m; ++j)
             mask[j] = mask[m + j] = (unsigned char)(theta[j] <= thr);
     }
-    /* plane 0, left end: upper firing below the switch, lower above */
+    /* plane 0, left end: upper firing below the switch, lower above. xi_l = ww / den is
+     * taken as ww * (1 / den) (at most an ulp from numpy's quotient; one division per row
+     * instead of one per rule), and 0.5 (a + b) as 0.5 a + 0.5 b (exact). */
     y_l = km_end(w_upper, w_lower, theta, m, tol, mask, max_iter, ww, tw, &den_l);
+    half = 0.5 * (1.0 / den_l);
     for (j = 0; j < m; ++j)
-        xi[j] = ww[j] / den_l;
+        xi[j] = ww[j] * half;
     /* plane 1, right end: lower firing below the switch, upper above */
     y_r = km_end(w_lower, w_upper, theta, m, tol, mask + m, max_iter, ww, tw, &den_r);
+    half = 0.5 * (1.0 / den_r);
     for (j = 0; j < m; ++j)
-        xi[j] = 0.5 * (xi[j] + ww[j] / den_r);
+        xi[j] += ww[j] * half;
     *y = 0.5 * (y_l + y_r);
     return (den_l == 0.0 || den_r == 0.0) ? -1 : 0;
 }

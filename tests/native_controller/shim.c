@@ -101,17 +101,18 @@ SHIM_EXPORT void shim_pinv(const double *g, const double *v, double *u, double *
     pinv_apply(g, v, u, smin);
 }
 
-/* a timing loop of `n` steps of the paper loop's inputs replayed from x, ref arrays
- * (n_inputs rows, cycled); returns the number of failed steps */
+/* a timing loop: `n` steps h apart after the last one, on the rows of x, ref (n_inputs rows,
+ * cycled); returns the number of failed steps */
 SHIM_EXPORT int shim_time_steps(Controller *c, int n, int n_inputs, const double *x,
                                 const double *ref, double h)
 {
     ControllerFailure f;
+    const double t0 = c->has_t ? c->t : -h;
     int i, bad = 0;
     for (i = 0; i < n; ++i) {
         const int r = i % n_inputs;
-        bad += controller_step(c, (double)i * h, x + r * CTL_NP, ref + r * CTL_N_REF, &f) !=
-               CTL_OK;
+        bad += controller_step(c, t0 + (double)(i + 1) * h, x + r * CTL_NP,
+                               ref + r * CTL_N_REF, &f) != CTL_OK;
     }
     return bad;
 }
