@@ -23,7 +23,8 @@ from fmu_controller.config import ControllerConfig
 from fmu_controller.native_config import C_SOURCES, render_controller_config
 
 __all__ = ["ROOT", "C_DIR", "CFLAGS", "build_library", "NativeController", "flat_params",
-           "slave_description", "build_model_library", "NativeModel"]
+           "slave_description", "write_model_headers", "build_model_library",
+           "NativeModel"]
 
 ROOT = Path(__file__).resolve().parents[1]
 C_DIR = ROOT / "fmu_controller" / "c"
@@ -182,9 +183,9 @@ def slave_description(name: str, toml: dict | None = None):
     return ET.tostring(slave.to_xml()), slave.iface, slave.cfg0
 
 
-def build_model_library(name: str, folder: Path, toml: dict | None = None) -> tuple[Path, list]:
-    """Compile controller_model.c for slave ``name`` with the model shim; return the library
-    and the variables (``fmu_export.native_variables.NativeVariable``)."""
+def write_model_headers(name: str, folder: Path, toml: dict | None = None) -> list:
+    """Write model_variables.h/.c and controller_config.h of slave ``name`` into ``folder``;
+    return the variables (``fmu_export.native_variables.NativeVariable``)."""
     nv = _native_variables()
     xml, iface, cfg = slave_description(name, toml)
     variables = nv.parse_variables(xml)
@@ -192,6 +193,13 @@ def build_model_library(name: str, folder: Path, toml: dict | None = None) -> tu
     (folder / "model_variables.h").write_text(nv.variables_header(variables, name, "{test}"))
     (folder / "model_variables.c").write_text(nv.variables_source(variables))
     (folder / "controller_config.h").write_text(render_controller_config(cfg, iface))
+    return variables
+
+
+def build_model_library(name: str, folder: Path, toml: dict | None = None) -> tuple[Path, list]:
+    """Compile controller_model.c for slave ``name`` with the model shim; return the library
+    and the variables (``fmu_export.native_variables.NativeVariable``)."""
+    variables = write_model_headers(name, folder, toml)
     sources = [str(C_DIR / s) for s in C_SOURCES] + [str(folder / "model_variables.c"),
                                                      str(MODEL_SHIM)]
     lib = folder / "libmodel.so"

@@ -24,16 +24,20 @@ paper run, u too are compared norm-wise: ``max|c - numpy| / max|numpy|``.
 from __future__ import annotations
 
 import math
+import shutil
+import subprocess
 
 import numpy as np
 import pytest
 import tomllib
 from _native_controller import (
+    C_DIR,
     ROOT,
     NativeController,
     NativeModel,
     build_library,
     build_model_library,
+    write_model_headers,
 )
 
 from fmu_controller.config import ControllerConfig, config_from_dict, paper_config
@@ -461,3 +465,24 @@ def test_model_generic_interface(model_libs):
     m.set("state_range[2]", -1.0)
     st, msg = m.initialize()
     assert st == MODEL_ERROR and "state_range[2] = -1.0" in msg
+
+
+@pytest.mark.parametrize("cc", ["gcc", "x86_64-w64-mingw32-gcc"])
+def test_sources_compile_clean(tmp_path, cc):
+    """C99, -Wall -Wextra -pedantic clean (as errors) with gcc and mingw-w64, every source of
+    the controller FMUs (the three paper ones and a TOML one)."""
+    if shutil.which(cc) is None:
+        pytest.skip(f"{cc} is not installed (Debian gcc-mingw-w64-x86-64)")
+    from fmu_controller.native_config import C_SOURCES
+
+    for name, toml in (("IT2AFSTC", None), ("FSTC", None), ("FSMC", None),
+                       ("PendulumIT2AFSTC", _PENDULUM)):
+        folder = tmp_path / name
+        write_model_headers(name, folder, toml)
+        for src in C_SOURCES:
+            cmd = [cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror",
+                   "-ffp-contract=off", f"-I{folder}", f"-I{C_DIR}",
+                   f"-I{ROOT / 'fmu_export' / 'c'}", "-c", str(C_DIR / src), "-o",
+                   str(folder / (src + ".o"))]
+            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+            assert proc.returncode == 0, (name, src, proc.stderr)
