@@ -166,7 +166,7 @@ def cases(workdir: Path | None = None) -> list[dict[str, Any]]:
     except ImportError:
         native_controller_step_cases = None
     if native_controller_step_cases is not None:
-        rows += list(native_controller_step_cases())
+        rows += list(native_controller_step_cases(workdir))
     rows.append({"name": "paper IT2-AFSTC 20 s @ 1 ms under this master: native vs pythonfmu "
                  "FMUs", **bench_paper_native(workdir)})
     rows.append({"name": "paper IT2-AFSTC 20 s @ 1 ms, C host + native FMUs (no Python)",
