@@ -240,7 +240,7 @@ def compile_binary(sources: Path, dest: Path, compiler: str = "gcc",
     cmd = [compiler, *_CFLAGS, "-shared", "-I", str(sources), "-I", str(include), *cfiles,
            "-o", str(dest)]
     if windows:
-        cmd += ["-static-libgcc", "-Wl,--no-insert-timestamp"]
+        cmd += ["-static-libgcc", "-Wl,--no-insert-timestamp", "-Wl,--disable-auto-image-base"]
     else:
         cmd[1:1] = ["-fPIC"]
         cmd += ["-Wl,--as-needed", "-lm"]

@@ -1,0 +1,480 @@
+"""Glue-behaviour cases of the native FMUs, each run in its own process by
+``tests/test_native_build.py`` (a crash of an FMU cannot take pytest down).
+
+``python tests/_native_glue_cases.py CASE FMU`` runs the case against the FMU (FMI 2.0 or 3.0,
+read from its model description) and exits 0; a failed check raises AssertionError (exit 1).
+The numpy oracles (``ArmSimulator``, ``SinusoidReference``) are imported from the repository.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+import sys
+from pathlib import Path
+
+import numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from fmu_plant.arm import ArmParams, ArmSimulator  # noqa: E402
+from fmu_plant.reference import SinusoidReference  # noqa: E402
+
+ARM_X = ("q[1]", "q[2]", "dq[1]", "dq[2]")
+
+
+class Unit:
+    """One FMU instance behind a version-neutral interface (fmpy FMU2Slave / FMU3Slave)."""
+
+    def __init__(self, fmu: str, name: str = "inst", unzip: str | None = None) -> None:
+        self.md = read_model_description(fmu)
+        self.version = int(self.md.fmiVersion[0])
+        self.dir = unzip or extract(fmu)
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.messages: list[tuple[int, str]] = []
+        ident = self.md.coSimulation.modelIdentifier
+        if self.version == 2:
+            from fmpy import calloc, free
+            from fmpy.fmi2 import (
+                FMU2Slave,
+                fmi2CallbackAllocateMemoryTYPE,
+                fmi2CallbackFreeMemoryTYPE,
+                fmi2CallbackFunctions,
+                fmi2CallbackLoggerTYPE,
+            )
+
+            def logger(env, inst, status, category, message):
+                self.messages.append((status, message.decode()))
+
+            cb = fmi2CallbackFunctions()
+            cb.logger = fmi2CallbackLoggerTYPE(logger)
+            cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+            cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+            self._cb = cb
+            self.s = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
+                               modelIdentifier=ident, instanceName=name)
+            self.s.instantiate(callbacks=cb, loggingOn=True)
+        else:
+            from fmpy.fmi3 import FMU3Slave
+
+            def log3(env, status, category, message):
+                self.messages.append((status, message.decode()))
+
+            self.s = FMU3Slave(guid=self.md.guid, unzipDirectory=self.dir,
+                               modelIdentifier=ident, instanceName=name)
+            self.s.instantiate(loggingOn=True, logMessage=log3)
+
+    def init(self, t0: float = 0.0, **params: float) -> None:
+        if self.version == 2:
+            self.s.setupExperiment(startTime=t0)
+            self.set(**params)
+            self.s.enterInitializationMode()
+        else:
+            self.s.enterInitializationMode(startTime=t0)
+            self.set(**params)
+        self.s.exitInitializationMode()
+
+    def set(self, **values: float) -> None:
+        for name, v in values.items():
+            self.set_real([name], [v])
+
+    def set_real(self, names, values):
+        vrs = [self.vr[n] if isinstance(n, str) else n for n in names]
+        return (self.s.setReal if self.version == 2 else self.s.setFloat64)(vrs, values)
+
+    def get_real(self, names):
+        vrs = [self.vr[n] if isinstance(n, str) else n for n in names]
+        return list((self.s.getReal if self.version == 2 else self.s.getFloat64)(vrs))
+
+    def get_boolean(self, names):
+        return list(self.s.getBoolean([self.vr[n] if isinstance(n, str) else n for n in names]))
+
+    def step(self, t: float, h: float):
+        return self.s.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+
+    def get_state(self):
+        return self.s.getFMUstate() if self.version == 2 else self.s.getFMUState()
+
+    def set_state(self, st):
+        return self.s.setFMUstate(st) if self.version == 2 else self.s.setFMUState(st)
+
+    def serialize(self, st) -> bytes:
+        f = self.s.serializeFMUstate if self.version == 2 else self.s.serializeFMUState
+        return bytes(f(st))
+
+    def deserialize(self, data: bytes):
+        f = self.s.deSerializeFMUstate if self.version == 2 else self.s.deserializeFMUState
+        return f(data)
+
+    def free_state(self, st):
+        return self.s.freeFMUstate(st) if self.version == 2 else self.s.freeFMUState(st)
+
+    def reset(self):
+        self.s.reset()
+
+    def close(self):
+        try:
+            self.s.terminate()
+        except FMICallException:
+            pass
+        self.s.freeInstance()
+
+
+def fails(fn, *args, status: int = 3, **kwargs) -> None:
+    """``fn`` raises FMICallException with ``status`` (3: error, 2: discard)."""
+    try:
+        fn(*args, **kwargs)
+    except FMICallException as exc:
+        assert exc.status == status, f"{fn}: status {exc.status}, expected {status}"
+        return
+    raise AssertionError(f"{fn} did not fail")
+
+
+def is_arm(u: Unit) -> bool:
+    return "u[1]" in u.vr and "q0[1]" in u.vr
+
+
+def _real(v) -> bool:
+    return v.type in ("Real", "Float64") and v.name != "time"
+
+
+def real_inputs(u: Unit) -> list[str]:
+    return [v.name for v in u.md.modelVariables if _real(v) and v.causality == "input"]
+
+
+def first_parameter(u: Unit) -> str:
+    return next(v.name for v in u.md.modelVariables
+                if _real(v) and v.causality == "parameter" and v.variability == "fixed")
+
+
+def outputs(u: Unit) -> list[float]:
+    return u.get_real([v.name for v in u.md.modelVariables
+                       if _real(v) and v.causality == "output"])
+
+
+def drive(u: Unit, k0: int, n: int, h: float = 1e-3, seed: int = 1) -> list[list[float]]:
+    """n steps from k h (grid times) with random inputs; the outputs after each step."""
+    rng = random.Random(seed + k0)
+    names = real_inputs(u)
+    scale = 5.0 if is_arm(u) else 1.0
+    out = []
+    for k in range(k0, k0 + n):
+        if names:
+            u.set_real(names, [rng.uniform(-scale, scale) for _ in names])
+        u.step(k * h, h)
+        out.append(outputs(u))
+    return out
+
+
+# ----------------------------------------------------------------------------- cases
+
+def case_equivalence(fmu: str) -> None:
+    """Per step equal to the numpy ArmSimulator / SinusoidReference (1e-12 relative)."""
+    if "TwoLinkArm" in fmu:
+        settings = [({}, {}), ({"integrator": "rk4", "substep": 1e-4},
+                               {"integrator": "rk4", "substep": 1e-4}),
+                    ({"coriolis": "paper", "mass_variation": False},
+                     {"coriolis_paper": True, "mass_variation": False})]
+        for py, fm in settings:
+            u = Unit(fmu)
+            strings = {k: v for k, v in fm.items() if isinstance(v, str)}
+            bools = {k: v for k, v in fm.items() if isinstance(v, bool)}
+            reals = {k: v for k, v in fm.items() if k not in strings and k not in bools}
+            if u.version == 2:
+                u.s.setupExperiment(startTime=0.0)
+            else:
+                u.s.enterInitializationMode(startTime=0.0)
+            for k, v in strings.items():
+                u.s.setString([u.vr[k]], [v])
+            for k, v in bools.items():
+                u.s.setBoolean([u.vr[k]], [v])
+            u.set(**reals)
+            if u.version == 2:
+                u.s.enterInitializationMode()
+            u.s.exitInitializationMode()
+            integ = py.pop("integrator", "dp5")
+            sub = py.pop("substep", None)
+            sim = ArmSimulator(ArmParams(**py), integrator=integ, substep=sub)
+            rng = np.random.default_rng(7)
+            h = 1e-3
+            for k in range(1500):
+                torque = rng.normal(size=2) * 4.0
+                u.set_real(["u[1]", "u[2]"], list(torque))
+                u.step(k * h, h)
+                want = np.array(sim.advance_values(k * h, h, torque))
+                got = np.array(u.get_real(list(ARM_X)))
+                assert np.all(np.abs(got - want) <= 1e-12 * np.maximum(1.0, np.abs(want))), \
+                    (k, py, got, want)
+            u.close()
+    else:
+        u = Unit(fmu)
+        params = {"amplitude[1]": 0.7, "omega[2]": 2.5, "phase[1]": 0.3, "offset[2]": -0.2}
+        u.init(0.0, **params)
+        ref = SinusoidReference(amplitude=(0.7, 1.0), omega=(1.0, 2.5), phase=(0.3, math.pi / 2),
+                                offset=(0.0, -0.2))
+        names = [f"{b}[{i}]" for b in ("q_ref", "dq_ref", "ddq_ref") for i in (1, 2)]
+        assert u.get_real(names) == ref.values(0.0)
+        h = 1e-3
+        for k in range(3000):
+            u.step(k * h, h)
+            want = ref.values((k + 1) * h)
+            got = u.get_real(names)
+            assert all(abs(g - w) <= 1e-12 * max(1.0, abs(w)) for g, w in zip(got, want)), k
+        u.close()
+
+
+def case_bad_vr(fmu: str) -> None:
+    """A value reference of another type or unknown: fmi2Error, logged; the instance steps on
+    exactly as a healthy one."""
+    a, b = Unit(fmu, "a"), Unit(fmu, "b")
+    a.init()
+    b.init()
+    bool_vr = next((v.valueReference for v in a.md.modelVariables if v.type == "Boolean"), None)
+    real_vr = next(v.valueReference for v in a.md.modelVariables if v.type in ("Real", "Float64")
+                   and v.name != "time")
+    if bool_vr is not None:
+        fails(a.get_real, [bool_vr])
+        fails(a.set_real, [bool_vr], [1.0])
+        assert any("is a Boolean variable" in m for _, m in a.messages), a.messages
+    fails(a.get_boolean, [real_vr])
+    fails(a.get_real, [99999])
+    assert any("99999" in m for _, m in a.messages), a.messages
+    # setters of outputs are refused
+    out = next(v for v in a.md.modelVariables if v.causality == "output")
+    fails(a.set_real, [out.valueReference], [1.0])
+    assert any(out.name in m and "output" in m for _, m in a.messages)
+    assert drive(a, 0, 50) == drive(b, 0, 50)
+    a.close()
+    b.close()
+
+
+def case_fixed_parameter(fmu: str) -> None:
+    """A fixed parameter set after initialization is ignored with a warning."""
+    u = Unit(fmu)
+    u.init()
+    name = first_parameter(u)
+    before = u.get_real([name])
+    status = u.set_real([name], [before[0] + 1.0])
+    assert status in (1, None) or status == 1, status
+    assert u.get_real([name]) == before
+    assert any(s == 1 and name in m and "ignored" in m for s, m in u.messages), u.messages
+    u.close()
+
+
+def case_state(fmu: str) -> None:
+    """get/set/serialize/deserialize: bit-identical replay; the outputs right after setFMUstate
+    are those of the snapshot; a deserialized state restores in another instance too."""
+    u = Unit(fmu, "a")
+    u.init()
+    drive(u, 0, 100)
+    st = u.get_state()
+    snap = outputs(u)
+    first = drive(u, 100, 200)
+    u.set_state(st)
+    assert outputs(u) == snap
+    assert drive(u, 100, 200) == first
+    data = u.serialize(st)
+    assert u.serialize(st) == data
+    st2 = u.deserialize(data)
+    u.set_state(st2)
+    assert outputs(u) == snap
+    assert drive(u, 100, 200) == first
+    v = Unit(fmu, "b")
+    v.init()
+    drive(v, 0, 7)
+    st3 = v.deserialize(data)
+    v.set_state(st3)
+    assert outputs(v) == snap
+    assert drive(v, 100, 200) == first
+    u.free_state(st)
+    u.free_state(st2)
+    v.free_state(st3)
+    # a state of one instance is refused by another (never dereferenced as foreign)
+    st4 = u.get_state()
+    fails(v.set_state, st4)
+    u.free_state(st4)
+    u.close()
+    v.close()
+
+
+def case_deserialize_garbage(fmu: str) -> None:
+    """Random bytes, a truncated or damaged state: fmi2Error; the instance is unchanged."""
+    u, ref = Unit(fmu, "a"), Unit(fmu, "b")
+    u.init()
+    ref.init()
+    drive(u, 0, 30)
+    drive(ref, 0, 30)
+    st = u.get_state()
+    data = u.serialize(st)
+    rng = random.Random(3)
+    bad = [bytes(rng.getrandbits(8) for _ in range(len(data))), data[:-1], data + b"\0",
+           b"", data[:40] + bytes([data[40] ^ 1]) + data[41:],
+           data[:-3] + bytes([data[-3] ^ 0x80]) + data[-2:]]
+    for blob in bad:
+        fails(u.deserialize, blob)
+    assert outputs(u) == outputs(ref)
+    assert drive(u, 30, 50) == drive(ref, 30, 50)
+    u.free_state(st)
+    u.close()
+    ref.close()
+
+
+def case_foreign_state(fmu: str, other: str) -> None:
+    """A serialized state of another FMU is refused."""
+    o = Unit(other, "o")
+    o.init()
+    data = o.serialize(o.get_state())
+    u = Unit(fmu, "u")
+    u.init()
+    fails(u.deserialize, data)
+    assert any("serialized state of this FMU" in m or "another FMU" in m for _, m in u.messages)
+    assert len(drive(u, 0, 5)) == 5
+    o.close()
+    u.close()
+
+
+def case_reset(fmu: str) -> None:
+    """fmi2Reset gives the freshly instantiated state (parameters back to their start)."""
+    u, fresh = Unit(fmu, "a"), Unit(fmu, "b")
+    name = first_parameter(u)
+    params = {name: fresh.get_real([name])[0] * 0.5 + 0.25}
+    u.init(**params)
+    drive(u, 0, 40)
+    u.reset()
+    assert u.get_real(list(params)) == fresh.get_real(list(params))
+    assert outputs(u) == outputs(fresh)
+    u.init()
+    fresh.init()
+    assert drive(u, 0, 60) == drive(fresh, 0, 60)
+    u.close()
+    fresh.close()
+
+
+def case_call_order(fmu: str) -> None:
+    """Calls out of order answer fmi2Error with a message and break nothing."""
+    u, ref = Unit(fmu, "a"), Unit(fmu, "b")
+    fails(u.step, 0.0, 1e-3)  # before initialization
+    assert any("not allowed" in m for _, m in u.messages)
+    u.init()
+    ref.init()
+    fails(u.s.exitInitializationMode)  # twice
+    if u.version == 2:
+        fails(u.s.setupExperiment, startTime=0.0)
+    fails(u.step, 0.0, 0.0)  # step size 0
+    fails(u.step, 0.0, float("nan"))
+    assert drive(u, 0, 20) == drive(ref, 0, 20)
+    u.s.terminate()
+    fails(u.step, 0.02, 1e-3)  # after terminate
+    assert any("after Terminate" in m for _, m in u.messages)
+    u.s.freeInstance()
+    ref.close()
+
+
+def case_time_snapping(fmu: str) -> None:
+    """A float-accumulated host clock (t += h, as ecos) gives the same outputs as k h."""
+    h = 1e-3
+    n = 12000
+    t = 0.0
+    drift = 0.0
+    a, b = Unit(fmu, "a"), Unit(fmu, "b")
+    params = {"g": 0.0} if is_arm(a) else {}  # no gravity: the open-loop arm stays finite
+    a.init(**params)
+    b.init(**params)
+    rng = random.Random(5)
+    for k in range(n):
+        if is_arm(a):
+            torque = [rng.uniform(-1, 1), rng.uniform(-1, 1)]
+            a.set_real(["u[1]", "u[2]"], torque)
+            b.set_real(["u[1]", "u[2]"], torque)
+        a.step(t, h)
+        b.step(k * h, h)
+        t += h
+        drift = max(drift, abs(t - (k + 1) * h))
+        assert outputs(a) == outputs(b), k
+    assert drift > 1e-9 * h, drift  # the accumulated clock does leave the 1e-9 h band
+    a.close()
+    b.close()
+
+
+def case_nan_input(fmu: str) -> None:
+    """A NaN input: fmi2Discard naming the variable and the value, latched."""
+    u = Unit(fmu)
+    u.init()
+    drive(u, 0, 3)
+    name = real_inputs(u)[0]
+    u.set_real([name], [float("nan")])
+    fails(u.step, 3e-3, 1e-3, status=2)
+    assert any(s == 2 and name in m and "nan" in m for s, m in u.messages), u.messages
+    u.set_real([name], [0.0])
+    fails(u.step, 4e-3, 1e-3, status=2)
+    assert any("failed earlier" in m for _, m in u.messages)
+    if u.version == 2:
+        from fmpy.fmi2 import fmi2Terminated
+
+        assert u.s.getBooleanStatus(fmi2Terminated) == 1
+    u.close()
+
+
+def case_bad_parameter(fmu: str) -> None:
+    """An out-of-range parameter: exitInitializationMode fails naming it; Reset recovers."""
+    u = Unit(fmu)
+    if u.version == 2:
+        u.s.setupExperiment(startTime=0.0)
+    else:
+        u.s.enterInitializationMode(startTime=0.0)
+    name, value, words = (("m1", -1.0, "m1 must be > 0") if is_arm(u)
+                          else ("omega[1]", float("inf"), "omega[1] = inf is not finite"))
+    u.set(**{name: value})
+    if u.version == 2:
+        u.s.enterInitializationMode()
+    fails(u.s.exitInitializationMode)
+    assert any(words in m for _, m in u.messages), u.messages
+    fails(u.step, 0.0, 1e-3)
+    u.reset()
+    u.init()
+    assert len(drive(u, 0, 5)) == 5
+    u.close()
+
+
+def case_instances(fmu: str) -> None:
+    """Several instances in one process stay independent."""
+    units = [Unit(fmu, f"i{j}") for j in range(3)]
+    solo = [Unit(fmu, f"s{j}") for j in range(3)]
+    key = first_parameter(units[0])
+    base = units[0].get_real([key])[0]
+    for j, (x, y) in enumerate(zip(units, solo)):
+        x.init(**{key: base * (1.0 + 0.25 * j)})
+        y.init(**{key: base * (1.0 + 0.25 * j)})
+    together = [[], [], []]
+    for k in range(30):
+        for j, x in enumerate(units):
+            together[j] += drive(x, k, 1, seed=j)
+    for j, y in enumerate(solo):
+        alone = []
+        for k in range(30):
+            alone += drive(y, k, 1, seed=j)
+        assert alone == together[j]
+    for x in units + solo:
+        x.close()
+
+
+def case_time_variable(fmu: str) -> None:
+    """FMI 3.0: the independent variable time reads the last communication point; it cannot
+    be set."""
+    u = Unit(fmu)
+    u.init()
+    tvr = u.vr["time"]
+    drive(u, 0, 10)
+    assert abs(u.get_real([tvr])[0] - 0.01) < 1e-15
+    fails(u.set_real, [tvr], [1.0])
+    u.close()
+
+
+CASES = {name[5:]: f for name, f in globals().items() if name.startswith("case_")}
+
+if __name__ == "__main__":
+    CASES[sys.argv[1]](*sys.argv[2:])
+    print("ok")
