@@ -25,8 +25,9 @@ __all__ = ["SUPPORTED", "C_SOURCES", "C_HEADERS", "check_supported", "bank_layou
 
 #: What the native controllers implement, per ControllerConfig field (other fields: any value).
 SUPPORTED = {
-    "mf": ("gauss_std",),
-    "type_reduction": ("km",),  # checked for fuzzy = "it2" only (type-1 systems ignore it)
+    "mf": ("gauss_std", "gauss_mean", "triangular"),
+    # checked for fuzzy = "it2" only (type-1 systems ignore it)
+    "type_reduction": ("km", "nt", "bmm"),
 }
 
 #: The C sources of the controller math and its FMI model file, in ``fmu_controller/c/``.
@@ -41,11 +42,15 @@ _MAX_EXPONENT = 700.0
 # Largest rule base of one system (keeps the per-step scratch on the stack small).
 _MAX_RULES = 6561
 _REACHING = {"fuzzy_super_twisting": 1, "super_twisting": 2, "sign": 3}
+_MF = {"gauss_std": 1, "gauss_mean": 2, "triangular": 3}
+_TYPE_REDUCTION = {"km": 1, "nt": 2, "bmm": 3}
 
 
 def _sigma_fractions(c: ControllerConfig) -> tuple[float, float]:
-    """sigma_lower, sigma_upper as fractions of the set spacing (membership.gaussian_partition)."""
-    if c.fuzzy == "it2":
+    """Gaussian sigmas as fractions of the set spacing (membership.make_partition): lower and
+    upper for ``gauss_std`` (``fou`` for IT2, ``t1_width`` for type-1), ``t1_width`` for
+    ``gauss_mean``; unused for triangles."""
+    if c.mf == "gauss_std" and c.fuzzy == "it2":
         return float(c.fou[0]), float(c.fou[1])
     return float(c.t1_width), float(c.t1_width)
 
@@ -97,13 +102,19 @@ def check_supported(c: ControllerConfig) -> None:
     if layout["max_rules"] > _MAX_RULES:
         raise ValueError(f"n_sets, f_inputs, g_inputs: a rule base of {layout['max_rules']} "
                          f"rules; the native controllers take at most {_MAX_RULES} per system")
+    if c.mf == "triangular" and c.n_sets < 2:
+        raise ValueError(f"n_sets: triangular sets need n_sets >= 2, got {c.n_sets}")
+    if c.mf == "triangular":
+        return  # no exponentials; the lower triangles cover the universe (sum w_lower > 0)
     # Worst firing exponent of a rule: every input at the far end of its universe from the
-    # set's centre, (distance / sigma_lower)^2 / 2 per input, distance (n_sets - 1) spacings.
+    # set's centre (or mean), (distance / sigma)^2 / 2 per input, distance (n_sets - 1)
+    # spacings (+ the spread of an uncertain mean).
     frac = _sigma_fractions(c)[0]
-    ratio = (max(c.n_sets - 1, 1)) / frac
+    spread = 0.1 if (c.mf == "gauss_mean" and c.fuzzy == "it2") else 0.0
+    ratio = (max(c.n_sets - 1, 1) + spread) / frac
     worst = 0.5 * ratio * ratio * layout["max_nin"]
     if worst > _MAX_EXPONENT:
-        fld = "fou" if c.fuzzy == "it2" else "t1_width"
+        fld = "fou" if (c.fuzzy == "it2" and c.mf == "gauss_std") else "t1_width"
         raise ValueError(f"n_sets, {fld}: a rule's firing can underflow to zero (exponent "
                          f"down to -{worst:.0f}); the native controllers need the firing "
                          f"exponent >= -{_MAX_EXPONENT:.0f}: fewer sets, fewer rule-base "
@@ -196,7 +207,11 @@ def render_controller_config(config: ControllerConfig, interface: Any = None) ->
         f"#define CTL_N_SETS {c.n_sets}",
         f"#define CTL_SIGMA_LOWER_FRAC {_c_double(lo)}",
         f"#define CTL_SIGMA_UPPER_FRAC {_c_double(up)}",
-        f"#define CTL_TYPE_REDUCTION_KM {int(c.type_reduction == 'km')}",
+        f"#define CTL_MF {_MF[c.mf]} /* {c.mf} */",
+        f"#define CTL_MEAN_SPREAD_FRAC {_c_double(0.1 if c.fuzzy == 'it2' else 0.0)}",
+        f"#define CTL_TRI_FOU {_c_double(0.2 if c.fuzzy == 'it2' else 0.0)}",
+        f"#define CTL_TYPE_REDUCTION {_TYPE_REDUCTION.get(c.type_reduction, 1)} "
+        f"/* {c.type_reduction if c.fuzzy == 'it2' else 'none (type-1)'} */",
         "",
         "/* options */",
         f"#define CTL_LEAKAGE_ON {int(on['leakage'])}",

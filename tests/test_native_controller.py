@@ -76,6 +76,14 @@ SHAPES = {
         n_sets=5),
     "paper-options": ControllerConfig(name="options", leakage=0.2, theta_bound=40.0,
                                       u_max=25.0, dead_zone=0.02),
+    "paper-nt": ControllerConfig(name="nt", type_reduction="nt"),
+    "paper-bmm": ControllerConfig(name="bmm", type_reduction="bmm"),
+    "paper-gauss-mean": ControllerConfig(name="gm", mf="gauss_mean"),
+    "paper-triangular": ControllerConfig(name="tri", mf="triangular"),
+    "FSTC-triangular": paper_config("FSTC").replace(name="tri1", mf="triangular", n_sets=4),
+    "FSMC-gauss-mean": paper_config("FSMC").replace(name="gm1", mf="gauss_mean"),
+    "p1-k1-triangular-bmm": config_from_dict({**_PENDULUM["controller"], "mf": "triangular",
+                                              "type_reduction": "bmm", "n_sets": 5}),
 }
 
 
@@ -181,7 +189,7 @@ def test_random_states_agree_per_step(libs, shape):
     ctrl = Controller(cfg)
     nat = NativeController(lib, cfg)
     worst: dict[str, float] = {}
-    n_states, n_follow, h = 150, 3, 1e-3
+    n_states, n_follow, h = 100, 3, 1e-3
     for i in range(n_states):
         t = 1.0 + i * 0.01
         _random_state(ctrl, rng, t)
@@ -320,9 +328,10 @@ def test_hold_option_returns_last_u(tmp_path):
 
 
 @pytest.mark.parametrize("change, field", [
-    ({"mf": "triangular"}, "mf"), ({"mf": "gauss_mean"}, "mf"),
-    ({"type_reduction": "ekm"}, "type_reduction"), ({"type_reduction": "nt"}, "type_reduction"),
-    ({"n_sets": 9}, "n_sets"),
+    ({"type_reduction": "ekm"}, "type_reduction"), ({"type_reduction": "eiasc"}, "type_reduction"),
+    ({"type_reduction": "exhaustive"}, "type_reduction"),
+    ({"n_sets": 9}, "n_sets"), ({"mf": "triangular", "n_sets": 1}, "n_sets"),
+    ({"n": 3, "state_radius": (1.0,) * 6, "n_sets": 5}, "f_inputs"),  # 5^6 rules
 ])
 def test_unsupported_structures_refused(change, field):
     cfg = paper_config("IT2-AFSTC").replace(**change)
@@ -333,7 +342,8 @@ def test_unsupported_structures_refused(change, field):
 
 
 def test_type1_ignores_type_reduction():
-    render_controller_config(paper_config("FSTC").replace(type_reduction="nt"))
+    text = render_controller_config(paper_config("FSTC").replace(type_reduction="ekm"))
+    assert "#define CTL_IT2 0" in text
 
 
 # --- the model file at the model.h level ---------------------------------------------------

@@ -22,7 +22,7 @@ void bank_init(FuzzyBank *bank, const double state_radius[CTL_NP],
     for (e = 0; e < CTL_N_ENTRIES; ++e) {
         const int slot = ENTRY_SLOT[e];
         const double radius = slot < CTL_NP ? state_radius[slot] : 1.0;
-        gaussian_partition(&bank->part[e], radius, CTL_SIGMA_LOWER_FRAC, CTL_SIGMA_UPPER_FRAC);
+        make_partition(&bank->part[e], radius);
     }
     for (s = 0; s < CTL_N_SYS; ++s)
         for (r = 0; r < BANK_SYS_ROWS[s]; ++r)
@@ -90,10 +90,20 @@ int bank_evaluate(FuzzyBank *bank, const double v[CTL_N_BANK_INPUTS],
         for (r = 0; r < BANK_SYS_ROWS[s]; ++r) {
             const int off = BANK_SYS_THETA0[s] + r * m;
             const int row = BANK_SYS_ROW0[s] + r;
-#if CTL_IT2
+#if CTL_IT2 && CTL_TYPE_REDUCTION == CTL_TR_KM
             if (tr_km_row(wl, wu, theta + off, m, bank->mask + 2 * off, bank->has_mask,
                           CTL_MAX_RULES + 1, &y[row], xi + off, work) != 0)
                 status = -1;
+#elif CTL_IT2
+            /* FuzzyBank._reduce_padded (closed forms), y = row_sums(theta xi) */
+#if CTL_TYPE_REDUCTION == CTL_TR_NT
+            tr_nt_row(wl, wu, m, CTL_MAX_RULES, xi + off, work);
+#else
+            tr_bmm_row(wl, wu, m, CTL_MAX_RULES, xi + off, work);
+#endif
+            for (j = 0; j < m; ++j)
+                work[j] = theta[off + j] * xi[off + j];
+            y[row] = tr_reduceat_sum(work, m);
 #else
             for (j = 0; j < m; ++j) {
                 xi[off + j] = wu[j] * inv;
@@ -105,7 +115,7 @@ int bank_evaluate(FuzzyBank *bank, const double v[CTL_N_BANK_INPUTS],
     }
     (void)j;
     (void)work;
-#if CTL_IT2
+#if CTL_IT2 && CTL_TYPE_REDUCTION == CTL_TR_KM
     bank->has_mask = status == 0;
 #endif
     return status;

@@ -14,7 +14,7 @@
 #include "membership.h"
 
 typedef struct {
-    GaussianPartition part[CTL_N_ENTRIES]; /* one per (system, input) entry */
+    Partition part[CTL_N_ENTRIES]; /* one per (system, input) entry */
     double theta0[CTL_L];                  /* initial parameters (FuzzyBank.theta0) */
     unsigned char mask[2 * CTL_L];         /* KM warm start: per row, left then right flags */
     int has_mask;                          /* 0: cold start (FuzzyBank._mask is None) */

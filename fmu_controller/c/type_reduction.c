@@ -115,3 +115,37 @@ int tr_km_row(const double *w_lower, const double *w_upper, const double *theta,
     *y = 0.5 * (y_l + y_r);
     return (den_l == 0.0 || den_r == 0.0) ? -1 : 0;
 }
+
+/* numpy's sum over the last axis of the bank's padded (R, M_max) layout: the row, then zeros
+ * (FuzzyBank._reduce_padded). */
+static double padded_sum(const double *a, int m, int m_pad, double *work)
+{
+    int j;
+    for (j = 0; j < m_pad; ++j)
+        work[j] = j < m ? a[j] : 0.0;
+    return tr_pairwise_sum(work, m_pad);
+}
+
+/* type_reduction._reduce, "nt" */
+void tr_nt_row(const double *w_lower, const double *w_upper, int m, int m_pad, double *xi,
+               double *work)
+{
+    double den;
+    int j;
+    for (j = 0; j < m; ++j)
+        xi[j] = w_lower[j] + w_upper[j];
+    den = padded_sum(xi, m, m_pad, work);
+    for (j = 0; j < m; ++j)
+        xi[j] = xi[j] / den;
+}
+
+/* type_reduction._reduce, "bmm" */
+void tr_bmm_row(const double *w_lower, const double *w_upper, int m, int m_pad, double *xi,
+                double *work)
+{
+    const double su = padded_sum(w_upper, m, m_pad, work);
+    const double sl = padded_sum(w_lower, m, m_pad, work);
+    int j;
+    for (j = 0; j < m; ++j)
+        xi[j] = sl > 0.0 ? 0.5 * w_lower[j] / sl + 0.5 * w_upper[j] / su : w_upper[j] / su;
+}

@@ -8,6 +8,11 @@
  * end value counts as left of the switch point. */
 #define TR_TIE_ULPS 64.0
 
+/* CTL_TYPE_REDUCTION of controller_config.h */
+#define CTL_TR_KM 1
+#define CTL_TR_NT 2
+#define CTL_TR_BMM 3
+
 /* numpy.add.reduce of a[0..n-1]: pairwise summation (8 accumulators in blocks of <= 128,
  * sequential below 8 terms), as numpy's DOUBLE_pairwise_sum. */
 double tr_pairwise_sum(const double *a, int n);
@@ -25,5 +30,17 @@ double tr_reduceat_sum(const double *a, int n);
 int tr_km_row(const double *w_lower, const double *w_upper, const double *theta, int m,
               unsigned char *mask, int warm, int max_iter, double *y, double *xi,
               double *work);
+
+/* type_reduction._reduce, method "nt" (Nie-Tan closed form) on the bank's padded layout:
+ * xi = (w_lower + w_upper) / sum(w_lower + w_upper), the sum over m_pad entries (the row's m
+ * rules, then zeros). `work` holds m_pad doubles. */
+void tr_nt_row(const double *w_lower, const double *w_upper, int m, int m_pad, double *xi,
+               double *work);
+
+/* type_reduction._reduce, method "bmm" (Biglarbegian-Melek-Mendel, m = n = 1/2), padded:
+ * xi = 0.5 w_lower / sum w_lower + 0.5 w_upper / sum w_upper (w_upper / sum w_upper alone
+ * when every lower firing is zero). `work` holds m_pad doubles. */
+void tr_bmm_row(const double *w_lower, const double *w_upper, int m, int m_pad, double *xi,
+                double *work);
 
 #endif /* FMU_CONTROLLER_TYPE_REDUCTION_H */
