@@ -69,7 +69,14 @@ def build_native(out: Path, fmi: str = "2,3", timeout: float = 900.0) -> Path:
 @functools.cache
 def native_fmus() -> Path:
     """Build the five native FMUs (FMI 2.0 and 3.0) once per process into a temporary folder:
-    FMI 2.0 in ``<dir>/native/<Name>.fmu``, FMI 3.0 in ``<dir>/native-fmi3/<Name>.fmu``."""
+    FMI 2.0 in ``<dir>/native/<Name>.fmu``, FMI 3.0 in ``<dir>/native-fmi3/<Name>.fmu``.
+
+    ``NATIVE_FMUS_DIR=<out of build_fmus.py --native --fmi 2,3>`` uses FMUs built before
+    (while developing; the tests then judge those FMUs, not today's sources).
+    """
+    given = os.environ.get("NATIVE_FMUS_DIR")
+    if given:
+        return Path(given)
     out = Path(tempfile.mkdtemp(prefix="native_fmus_"))
     atexit.register(shutil.rmtree, out, True)
     return build_native(out)

@@ -413,3 +413,62 @@ def test_valgrind_on_the_c_host_paper_loop(ssp2, work):
     assert ("All heap blocks were freed" in proc.stderr
             or "definitely lost: 0 bytes" in proc.stderr), proc.stderr[-4000:]
     assert f"STEPS {SHORT}" in proc.stdout
+
+
+def _sanitized_fmu(fmu: Path, dest: Path) -> Path:
+    """A copy of ``fmu`` whose linux binary is rebuilt from its shipped sources with
+    ASan + UBSan (FMI 2.0: the ``SourceFiles`` list; FMI 3.0: ``buildDescription.xml``)."""
+    from xml.etree import ElementTree as ET
+
+    d = extract(fmu, dest / "src")
+    root = ET.parse(d / "modelDescription.xml").getroot()
+    if root.get("fmiVersion", "").startswith("2"):
+        files = [f.get("name") for f in root.iterfind("CoSimulation/SourceFiles/File")]
+        plat, ident = "linux64", root.find("CoSimulation").get("modelIdentifier")
+    else:
+        bd = ET.parse(d / "sources" / "buildDescription.xml").getroot()
+        files = [f.get("name") for f in bd.iter("SourceFile")]
+        plat, ident = "x86_64-linux", root.find("CoSimulation").get("modelIdentifier")
+    assert files, f"{fmu}: no source files listed"
+    lib = dest / f"{ident}.so"
+    cmd = ["gcc", "-std=c99", "-O1", "-g", "-fPIC", "-shared", "-fno-omit-frame-pointer",
+           "-ffp-contract=off", "-fsanitize=address,undefined", "-fno-sanitize-recover=all",
+           f"-I{d / 'sources'}", f"-I{fmpy_include()}",
+           *[str(d / "sources" / f) for f in files], "-lm", "-o", str(lib)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, f"{fmu.name}: {proc.stderr[-3000:]}"
+    out = dest / fmu.name
+    with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(out, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == f"binaries/{plat}/{ident}.so":
+                data = lib.read_bytes()
+            zout.writestr(item, data)
+    return out
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_sanitized_libraries_run_the_paper_loop(fmi, ssp2, native, work):
+    """The shipped sources as ASan/UBSan shared libraries, dlopen-ed by an ASan host (no
+    LD_PRELOAD): the paper loop for 2 s, clean, and equal to the optimised build's run."""
+    d = work / f"asan_loop{fmi}"
+    host = compile_host(d / "host", sanitize=True)
+    sub = "native" if fmi == 2 else "native-fmi3"
+    fmus = {comp: _sanitized_fmu(native / sub / f"{n}.fmu", d / n)
+            for comp, n in (("Controller", "IT2AFSTC"), ("Arm", "TwoLinkArm"),
+                            ("Reference", "Reference"))}
+    write_plan(d / "plan.txt", ssp2, fmi=fmi, steps=SHORT, fmus=fmus, csv=d / "asan.csv")
+    env = clean_env({"ASAN_OPTIONS": "detect_leaks=1:halt_on_error=1",
+                     "UBSAN_OPTIONS": "halt_on_error=1:print_stacktrace=1"})
+    assert "LD_PRELOAD" not in env
+    r = run_host([host], d / "plan.txt", env=env, timeout=300)
+    assert "Sanitizer" not in r.stderr and "runtime error" not in r.stderr, r.stderr[-4000:]
+    assert r.returncode == 0 and r.steps == SHORT, r.stderr[-4000:]
+    over = fmi3_overrides(native) if fmi == 3 else None
+    write_plan(d / "plain.txt", ssp2, fmi=fmi, steps=SHORT, fmus=over, csv=d / "plain.csv",
+               unzip_root=d / "plain")
+    rp = run_host([compile_host(d / "plain_host")], d / "plain.txt", timeout=60)
+    assert rp.returncode == 0, rp.stderr[-3000:]
+    a, b = read_csv(d / "asan.csv"), read_csv(d / "plain.csv")
+    diff = _max_diff(a, b, _real_keys(b))
+    assert diff <= 1e-9, f"ASan build (-O1) vs the shipped binary (-O2): max |diff| = {diff}"
