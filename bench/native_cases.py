@@ -4,8 +4,9 @@
 the test shim (``tests/native_controller/shim.c``) and times one step two ways, each with the
 numpy :class:`~fmu_controller.controllers.Controller` step in the same run as its peer: a loop
 in C (1000 steps per call: the step itself) and one ctypes call per step (what a Python caller
-pays). Mid-run state as in :mod:`bench.controller_cases`: 200 warm-up steps on the paper's
-reference, then steps at a fixed state.
+pays), and the C loop once more by process CPU time (robust on a loaded machine; a case
+that carries its own figures). Mid-run state as in :mod:`bench.controller_cases`: 200
+warm-up steps on the paper's reference, then steps at a fixed state.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import ctypes
 import importlib.util
 import math
 import sys
+import time
 from pathlib import Path
 
 __all__ = ["cases", "native_controller_step_cases"]
@@ -82,8 +84,25 @@ def native_controller_step_cases(workdir: Path | None = None, name: str = "IT2-A
         if shim_step(one.buf, one_state["t"], xa, ra, fail):
             raise RuntimeError("a native step failed")
 
+    # The same C loop timed by the process's CPU time (what the step costs when it has a core;
+    # on a loaded machine the wall-clock figures above include waiting for one).
+    cpu = helpers.NativeController(lib, cfg)
+    _warm(lambda t, xx, rr: cpu.step(t, xx, rr))
+    n_cpu = 20000
+    t0 = time.process_time()
+    if cpu.lib.shim_time_steps(cpu.buf, n_cpu, 1, xa, ra, h):
+        raise RuntimeError("a native step failed")
+    cpu_us = (time.process_time() - t0) / n_cpu * 1e6
+    t0 = time.process_time()
+    for _ in range(2000):
+        numpy_step()
+    numpy_cpu_us = (time.process_time() - t0) / 2000 * 1e6
+
     peer = (f"numpy step {name}", numpy_step, 1)
     return [
+        {"name": f"native step {name} (C loop, CPU time)", "us": cpu_us,
+         "peer": f"numpy step {name} (CPU time)", "peer_us": numpy_cpu_us,
+         "ratio": numpy_cpu_us / cpu_us},
         {"name": f"native step {name} (C loop)", "fn": c_loop, "n_inner": n_loop,
          "peer": peer},
         {"name": f"native step {name} (ctypes call)", "fn": ctypes_step, "n_inner": 1,

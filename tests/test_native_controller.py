@@ -489,10 +489,9 @@ def test_sources_compile_clean(tmp_path, cc):
                        ("PendulumIT2AFSTC", _PENDULUM)):
         folder = tmp_path / name
         write_model_headers(name, folder, toml)
-        for src in C_SOURCES:
-            cmd = [cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror",
-                   "-ffp-contract=off", f"-I{folder}", f"-I{C_DIR}",
-                   f"-I{ROOT / 'fmu_export' / 'c'}", "-c", str(C_DIR / src), "-o",
-                   str(folder / (src + ".o"))]
-            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
-            assert proc.returncode == 0, (name, src, proc.stderr)
+        cmd = [cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror",
+               "-ffp-contract=off", f"-I{folder}", f"-I{C_DIR}",
+               f"-I{ROOT / 'fmu_export' / 'c'}", "-c", *(str(C_DIR / s) for s in C_SOURCES)]
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=folder)
+        assert proc.returncode == 0, (name, proc.stderr)
+        assert all((folder / s.replace(".c", ".o")).is_file() for s in C_SOURCES)
