@@ -19,11 +19,12 @@ void bank_init(FuzzyBank *bank, const double state_radius[CTL_NP],
                const double row_theta0[CTL_N_ROWS])
 {
     int e, s, r, j;
-    for (e = 0; e < CTL_N_ENTRIES; ++e) {
-        const int slot = ENTRY_SLOT[e];
-        const double radius = slot < CTL_NP ? state_radius[slot] : 1.0;
-        make_partition(&bank->part[e], radius);
+    for (e = 0; e < CTL_N_BANK_INPUTS; ++e) {
+        make_partition(&bank->part[e], e < CTL_NP ? state_radius[e] : 1.0);
+        bank->uses[e] = 0;
     }
+    for (e = 0; e < CTL_N_ENTRIES; ++e)
+        bank->uses[ENTRY_SLOT[e]] += 1;
     for (s = 0; s < CTL_N_SYS; ++s)
         for (r = 0; r < BANK_SYS_ROWS[s]; ++r)
             for (j = 0; j < BANK_SYS_RULES[s]; ++j)
@@ -32,38 +33,30 @@ void bank_init(FuzzyBank *bank, const double state_radius[CTL_NP],
     bank->has_mask = 0;
 }
 
-/* GridRuleBase.firing of one system (eq. 2, product t-norm): grades of each clipped input,
- * then successive outer products, the first input varying slowest. */
-static int system_firing(const FuzzyBank *bank, int s, const double *v, double *w_lower,
-                         double *w_upper)
+/* GridRuleBase.firing of one system (eq. 2, product t-norm): the grades of each input (`gl`,
+ * `gu`: per bank input, of its clipped value), successive outer products, the first input
+ * varying slowest. */
+static void system_firing(int s, const double gl[][CTL_N_SETS], const double gu[][CTL_N_SETS],
+                          double *w_lower, double *w_upper)
 {
-    double gl[CTL_N_SETS], gu[CTL_N_SETS];
-    int i, size = 1, n_clipped = 0;
-    w_lower[0] = 1.0;
-    w_upper[0] = 1.0;
-    for (i = 0; i < SYS_NIN[s]; ++i) {
-        const int e = SYS_ENTRY0[s] + i;
-        int clipped, a, b;
-        const double x = partition_clip(&bank->part[e], v[ENTRY_SLOT[e]], &clipped);
-        n_clipped += clipped;
-        partition_grades(&bank->part[e], x, gl, gu);
-        if (i == 0) {
-            for (b = 0; b < CTL_N_SETS; ++b) {
-                w_lower[b] = gl[b];
-                w_upper[b] = gu[b];
-            }
-        } else {
-            for (a = size - 1; a >= 0; --a) { /* in place, from the back */
-                const double wl = w_lower[a], wu = w_upper[a];
-                for (b = CTL_N_SETS - 1; b >= 0; --b) {
-                    w_lower[a * CTL_N_SETS + b] = wl * gl[b];
-                    w_upper[a * CTL_N_SETS + b] = wu * gu[b];
-                }
+    int i, a, b, size = CTL_N_SETS;
+    const int first = ENTRY_SLOT[SYS_ENTRY0[s]];
+    for (b = 0; b < CTL_N_SETS; ++b) {
+        w_lower[b] = gl[first][b];
+        w_upper[b] = gu[first][b];
+    }
+    for (i = 1; i < SYS_NIN[s]; ++i) {
+        const double *gli = gl[ENTRY_SLOT[SYS_ENTRY0[s] + i]];
+        const double *gui = gu[ENTRY_SLOT[SYS_ENTRY0[s] + i]];
+        for (a = size - 1; a >= 0; --a) { /* in place, from the back */
+            const double wl = w_lower[a], wu = w_upper[a];
+            for (b = CTL_N_SETS - 1; b >= 0; --b) {
+                w_lower[a * CTL_N_SETS + b] = wl * gli[b];
+                w_upper[a * CTL_N_SETS + b] = wu * gui[b];
             }
         }
         size *= CTL_N_SETS;
     }
-    return n_clipped;
 }
 
 /* FuzzyBank.evaluate: type-1 rows xi = w / sum w, y = sum(theta xi); interval rows by
@@ -75,8 +68,20 @@ int bank_evaluate(FuzzyBank *bank, const double v[CTL_N_BANK_INPUTS],
     double w_lower[CTL_N_FIRE], w_upper[CTL_N_FIRE];
     double work[2 * CTL_MAX_RULES];
     int s, r, j, clipped = 0, status = 0;
+    double gl[CTL_N_BANK_INPUTS][CTL_N_SETS], gu[CTL_N_BANK_INPUTS][CTL_N_SETS];
+    /* FuzzyBank.firing: clip every input to its universe (counted once per entry reading
+     * it), the grades of its sets, then each system's grid */
+    for (s = 0; s < CTL_N_BANK_INPUTS; ++s) {
+        int was_clipped;
+        if (bank->uses[s] == 0)
+            continue;
+        partition_grades(&bank->part[s], partition_clip(&bank->part[s], v[s], &was_clipped),
+                         gl[s], gu[s]);
+        clipped += was_clipped * bank->uses[s];
+    }
     for (s = 0; s < CTL_N_SYS; ++s)
-        clipped += system_firing(bank, s, v, w_lower + SYS_FIRE0[s], w_upper + SYS_FIRE0[s]);
+        system_firing(s, (const double(*)[CTL_N_SETS])gl, (const double(*)[CTL_N_SETS])gu,
+                      w_lower + SYS_FIRE0[s], w_upper + SYS_FIRE0[s]);
     *n_clipped = clipped;
     for (s = 0; s < CTL_N_SYS; ++s) {
         const int m = BANK_SYS_RULES[s];

@@ -14,7 +14,9 @@
 #include "membership.h"
 
 typedef struct {
-    Partition part[CTL_N_ENTRIES]; /* one per (system, input) entry */
+    Partition part[CTL_N_BANK_INPUTS]; /* the sets of each bank input (a partition depends
+                                          * on the input alone, so entries share it) */
+    int uses[CTL_N_BANK_INPUTS];       /* how many (system, input) entries read each input */
     double theta0[CTL_L];                  /* initial parameters (FuzzyBank.theta0) */
     unsigned char mask[2 * CTL_L];         /* KM warm start: per row, left then right flags */
     int has_mask;                          /* 0: cold start (FuzzyBank._mask is None) */
