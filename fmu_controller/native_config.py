@@ -27,7 +27,7 @@ __all__ = ["SUPPORTED", "C_SOURCES", "C_HEADERS", "check_supported", "bank_layou
 SUPPORTED = {
     "mf": ("gauss_std", "gauss_mean", "triangular"),
     # checked for fuzzy = "it2" only (type-1 systems ignore it)
-    "type_reduction": ("km", "nt", "bmm"),
+    "type_reduction": ("km", "ekm", "eiasc", "exhaustive", "nt", "bmm"),
 }
 
 #: The C sources of the controller math and its FMI model file, in ``fmu_controller/c/``.
@@ -43,7 +43,7 @@ _MAX_EXPONENT = 700.0
 _MAX_RULES = 6561
 _REACHING = {"fuzzy_super_twisting": 1, "super_twisting": 2, "sign": 3}
 _MF = {"gauss_std": 1, "gauss_mean": 2, "triangular": 3}
-_TYPE_REDUCTION = {"km": 1, "nt": 2, "bmm": 3}
+_TYPE_REDUCTION = {"km": 1, "nt": 2, "bmm": 3, "ekm": 4, "eiasc": 5, "exhaustive": 6}
 
 
 def _sigma_fractions(c: ControllerConfig) -> tuple[float, float]:

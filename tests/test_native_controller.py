@@ -82,6 +82,12 @@ SHAPES = {
     "paper-triangular": ControllerConfig(name="tri", mf="triangular"),
     "FSTC-triangular": paper_config("FSTC").replace(name="tri1", mf="triangular", n_sets=4),
     "FSMC-gauss-mean": paper_config("FSMC").replace(name="gm1", mf="gauss_mean"),
+    "paper-ekm": ControllerConfig(name="ekm", type_reduction="ekm"),
+    "paper-eiasc": ControllerConfig(name="eiasc", type_reduction="eiasc"),
+    "p2-k3-exhaustive": ControllerConfig(
+        name="p2-k3-ex", k=3, f_inputs=(0, 1, 3), g_inputs=(1, 2), type_reduction="exhaustive",
+        gamma_g=((0.005, 0.003, 0.002), (0.002, 0.004, 0.001)),
+        g_hat0=((2.0, 0.0, 0.5), (0.0, 6.0, 0.3))),
     "p1-k1-triangular-bmm": config_from_dict({**_PENDULUM["controller"], "mf": "triangular",
                                               "type_reduction": "bmm", "n_sets": 5}),
 }
@@ -328,8 +334,6 @@ def test_hold_option_returns_last_u(tmp_path):
 
 
 @pytest.mark.parametrize("change, field", [
-    ({"type_reduction": "ekm"}, "type_reduction"), ({"type_reduction": "eiasc"}, "type_reduction"),
-    ({"type_reduction": "exhaustive"}, "type_reduction"),
     ({"n_sets": 9}, "n_sets"), ({"mf": "triangular", "n_sets": 1}, "n_sets"),
     ({"n": 3, "state_radius": (1.0,) * 6, "n_sets": 5}, "f_inputs"),  # 5^6 rules
 ])

@@ -103,8 +103,11 @@ int bank_evaluate(FuzzyBank *bank, const double v[CTL_N_BANK_INPUTS],
             /* FuzzyBank._reduce_padded (closed forms), y = row_sums(theta xi) */
 #if CTL_TYPE_REDUCTION == CTL_TR_NT
             tr_nt_row(wl, wu, m, CTL_MAX_RULES, xi + off, work);
-#else
+#elif CTL_TYPE_REDUCTION == CTL_TR_BMM
             tr_bmm_row(wl, wu, m, CTL_MAX_RULES, xi + off, work);
+#else
+            if (tr_exact_row(wl, wu, theta + off, m, CTL_MAX_RULES, xi + off, &bank->exact))
+                status = -1;
 #endif
             for (j = 0; j < m; ++j)
                 work[j] = theta[off + j] * xi[off + j];

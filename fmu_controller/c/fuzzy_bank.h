@@ -12,6 +12,7 @@
 
 #include "controller_config.h"
 #include "membership.h"
+#include "type_reduction.h"
 
 typedef struct {
     Partition part[CTL_N_BANK_INPUTS]; /* the sets of each bank input (a partition depends
@@ -20,6 +21,9 @@ typedef struct {
     double theta0[CTL_L];                  /* initial parameters (FuzzyBank.theta0) */
     unsigned char mask[2 * CTL_L];         /* KM warm start: per row, left then right flags */
     int has_mask;                          /* 0: cold start (FuzzyBank._mask is None) */
+#if CTL_IT2 && CTL_TYPE_REDUCTION >= CTL_TR_EKM
+    TrExactWork exact;                     /* scratch of the other exact methods */
+#endif
 } FuzzyBank;
 
 /* FuzzyBank.__init__ with the partitions of Controller.__init__: state_radius (n p values)

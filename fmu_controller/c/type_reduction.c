@@ -149,3 +149,225 @@ void tr_bmm_row(const double *w_lower, const double *w_upper, int m, int m_pad, 
     for (j = 0; j < m; ++j)
         xi[j] = sl > 0.0 ? 0.5 * w_lower[j] / sl + 0.5 * w_upper[j] / su : w_upper[j] / su;
 }
+
+/* --- the other exact methods (type_reduction._ends_ekm, _ends_eiasc, _ends_exhaustive) --- */
+#if CTL_IT2 && CTL_TYPE_REDUCTION >= CTL_TR_EKM
+
+/* numpy.argsort(kind="stable"): a merge sort of the indices by theta (ties keep index order,
+ * so every stable sort gives this permutation). */
+static void stable_order(const double *theta, int m, int *order, int *tmp)
+{
+    int width, i;
+    for (i = 0; i < m; ++i)
+        order[i] = i;
+    for (width = 1; width < m; width *= 2) {
+        for (i = 0; i < m; i += 2 * width) {
+            const int mid = i + width < m ? i + width : m;
+            const int end = i + 2 * width < m ? i + 2 * width : m;
+            int l = i, r = mid, o = i;
+            while (l < mid && r < end)
+                tmp[o++] = theta[order[r]] < theta[order[l]] ? order[r++] : order[l++];
+            while (l < mid)
+                tmp[o++] = order[l++];
+            while (r < end)
+                tmp[o++] = order[r++];
+        }
+        for (i = 0; i < m; ++i)
+            order[i] = tmp[i];
+    }
+}
+
+#if CTL_TYPE_REDUCTION == CTL_TR_EIASC
+static double dot(const double *a, const double *b, int m)
+{
+    double s = 0.0;
+    int j;
+    for (j = 0; j < m; ++j)
+        s += a[j] * b[j];
+    return s;
+}
+
+#endif
+
+#if CTL_TYPE_REDUCTION == CTL_TR_EKM
+/* _ends_ekm's end(k0, first, second): EKM (Wu & Mendel 2009) from switch point k0 with
+ * incremental sums; NaN when a zero denominator turned up. */
+static double ekm_end(const double *t, const double *first, const double *second, int m,
+                      int k0)
+{
+    double a = 0.0, b = 0.0, y;
+    int k = k0, n, j, empty;
+    for (j = 0; j < m; ++j) {
+        const double w = j < k ? first[j] : second[j];
+        a += t[j] * w;
+        b += w;
+    }
+    empty = b == 0.0;
+    y = a / b;
+    for (n = 1; n < m + 2; ++n) {
+        int k_new = 0, lo_k, hi_k;
+        double sgn;
+        for (j = 0; j < m; ++j)
+            k_new += t[j] <= y;
+        if (k_new < 1)
+            k_new = 1;
+        if (k_new > (m - 1 > 1 ? m - 1 : 1))
+            k_new = m - 1 > 1 ? m - 1 : 1;
+        if (k_new == k)
+            break;
+        lo_k = k < k_new ? k : k_new;
+        hi_k = k < k_new ? k_new : k;
+        sgn = k_new > k ? 1.0 : -1.0;
+        for (j = lo_k; j < hi_k; ++j) { /* the rules between the switch points swap */
+            const double dw = sgn * (first[j] - second[j]);
+            a = a + t[j] * dw;
+            b = b + dw;
+        }
+        empty |= b == 0.0;
+        y = a / b;
+        k = k_new;
+    }
+    return empty ? NAN : y;
+}
+
+#endif
+
+/* _ends_exhaustive: every switch point by prefix sums (cumsum), the smallest (left) and the
+ * largest (right) finite ratio. */
+static void exhaustive_ends(const double *t, const double *lo, const double *up, int m,
+                            double *y_l, double *y_r, TrExactWork *w)
+{
+    double s_tu = 0.0, s_tl = 0.0, s_u = 0.0, s_l = 0.0, tot_tl, tot_l, tot_tu, tot_u;
+    int j, found_l = 0, found_r = 0;
+    /* totals first (cumsum's last entries) */
+    for (j = 0; j < m; ++j) {
+        s_tu += t[j] * up[j];
+        s_tl += t[j] * lo[j];
+        s_u += up[j];
+        s_l += lo[j];
+    }
+    tot_tu = s_tu;
+    tot_tl = s_tl;
+    tot_u = s_u;
+    tot_l = s_l;
+    s_tu = s_tl = s_u = s_l = 0.0;
+    *y_l = NAN;
+    *y_r = NAN;
+    for (j = 0; j <= m; ++j) {
+        const double left = (s_tu + (tot_tl - s_tl)) / (s_u + (tot_l - s_l));
+        const double right = (s_tl + (tot_tu - s_tu)) / (s_l + (tot_u - s_u));
+        if (isfinite(left) && (!found_l || left < *y_l)) {
+            *y_l = left;
+            found_l = 1;
+        }
+        if (isfinite(right) && (!found_r || right > *y_r)) {
+            *y_r = right;
+            found_r = 1;
+        }
+        if (j < m) {
+            s_tu += t[j] * up[j];
+            s_tl += t[j] * lo[j];
+            s_u += up[j];
+            s_l += lo[j];
+        }
+    }
+    (void)w;
+}
+
+#if CTL_TYPE_REDUCTION == CTL_TR_EIASC
+/* _ends_eiasc: EIASC (Wu & Nie 2011) from all-lower firing, rules moved to the upper firing
+ * from the left (left end) or from the right (right end) until the stop condition. */
+static void eiasc_ends(const double *t, const double *lo, const double *up, int m,
+                       double *y_l, double *y_r)
+{
+    const double a0 = dot(t, lo, m);
+    double a = a0, b = 0.0, y;
+    int j, L, R;
+    for (j = 0; j < m; ++j)
+        b += lo[j];
+    {
+        const double b0 = b;
+        *y_l = NAN;
+        for (L = 0; L < m; ++L) {
+            const double d = up[L] - lo[L];
+            a = a + t[L] * d;
+            b = b + d;
+            y = a / b;
+            if (y <= (L + 1 < m ? t[L + 1] : INFINITY)) {
+                *y_l = y;
+                break;
+            }
+        }
+        a = a0;
+        b = b0;
+    }
+    *y_r = NAN;
+    for (R = m - 1; R >= 0; --R) {
+        const double d = up[R] - lo[R];
+        a = a + t[R] * d;
+        b = b + d;
+        y = a / b;
+        if (y >= (R >= 1 ? t[R - 1] : -INFINITY)) {
+            *y_r = y;
+            break;
+        }
+    }
+}
+
+#endif
+
+/* type_reduction._reduce (exact methods) and basis_at_ends, on one padded row */
+int tr_exact_row(const double *w_lower, const double *w_upper, const double *theta, int m,
+                 int m_pad, double *xi, TrExactWork *w)
+{
+    double y_l, y_r, amax = 0.0, tol, s_l, s_r, inv_l, inv_r;
+    int j;
+    for (j = 0; j < m_pad; ++j) {
+        w->th[j] = j < m ? theta[j] : 0.0;
+        w->wl[j] = j < m ? w_lower[j] : 0.0;
+        w->wu[j] = j < m ? w_upper[j] : 0.0;
+    }
+    stable_order(w->th, m_pad, w->order, w->tmp);
+    for (j = 0; j < m_pad; ++j) {
+        w->t[j] = w->th[w->order[j]];
+        w->lo[j] = w->wl[w->order[j]];
+        w->up[j] = w->wu[w->order[j]];
+    }
+#if CTL_TYPE_REDUCTION == CTL_TR_EKM
+    if (m_pad == 1) {
+        y_l = y_r = w->t[0];
+    } else {
+        const int kl = (int)nearbyint((double)m_pad / 2.4);
+        const int kr = (int)nearbyint((double)m_pad / 1.7);
+        y_l = ekm_end(w->t, w->up, w->lo, m_pad, kl > 1 ? kl : 1);
+        y_r = ekm_end(w->t, w->lo, w->up, m_pad, kr > 1 ? kr : 1);
+    }
+#elif CTL_TYPE_REDUCTION == CTL_TR_EIASC
+    eiasc_ends(w->t, w->lo, w->up, m_pad, &y_l, &y_r);
+#else
+    exhaustive_ends(w->t, w->lo, w->up, m_pad, &y_l, &y_r, w);
+#endif
+    if (!(isfinite(y_l) && isfinite(y_r))) /* a zero denominator: enumerate the row */
+        exhaustive_ends(w->t, w->lo, w->up, m_pad, &y_l, &y_r, w);
+    /* basis_at_ends: rules with theta <= y + tol count as left of the switch point */
+    for (j = 0; j < m_pad; ++j) {
+        const double a = fabs(w->th[j]);
+        if (a > amax)
+            amax = a;
+    }
+    tol = (TR_TIE_ULPS * DBL_EPSILON) * amax;
+    for (j = 0; j < m_pad; ++j) {
+        w->a[j] = w->th[j] <= y_l + tol ? w->wu[j] : w->wl[j];
+        w->b[j] = w->th[j] <= y_r + tol ? w->wl[j] : w->wu[j];
+    }
+    s_l = tr_pairwise_sum(w->a, m_pad);
+    s_r = tr_pairwise_sum(w->b, m_pad);
+    if (s_l == 0.0 || s_r == 0.0)
+        return -1;
+    inv_l = 1.0 / s_l;
+    inv_r = 1.0 / s_r;
+    for (j = 0; j < m; ++j)
+        xi[j] = 0.5 * (w->a[j] * inv_l + w->b[j] * inv_r);
+    return 0;
+}
+#endif /* the other exact methods */
