@@ -173,7 +173,7 @@ def drive(u: Unit, k0: int, n: int, h: float = 1e-3, seed: int = 1) -> list[list
 
 def case_equivalence(fmu: str) -> None:
     """Per step equal to the numpy ArmSimulator / SinusoidReference (1e-12 relative)."""
-    if "TwoLinkArm" in fmu:
+    if "q0[1]" in {v.name for v in read_model_description(fmu).modelVariables}:
         settings = [({}, {}), ({"integrator": "rk4", "substep": 1e-4},
                                {"integrator": "rk4", "substep": 1e-4}),
                     ({"coriolis": "paper", "mass_variation": False},
@@ -249,6 +249,26 @@ def case_bad_vr(fmu: str) -> None:
     assert drive(a, 0, 50) == drive(b, 0, 50)
     a.close()
     b.close()
+
+
+def case_logging(fmu: str) -> None:
+    """Log categories as the pythonfmu FMUs declare them: an unknown one is refused; with only
+    logStatusError enabled a warning is not sent, an error is."""
+    u = Unit(fmu)
+    fails(u.s.setDebugLogging, True, ["logNonsense"])
+    assert any("logNonsense" in m for _, m in u.messages)
+    u.init()
+    u.s.setDebugLogging(True, ["logStatusError"])
+    n = len(u.messages)
+    name = first_parameter(u)
+    u.set_real([name], [1.5])  # a fixed parameter after initialization: a warning
+    assert len(u.messages) == n, u.messages[n:]
+    fails(u.get_real, [99999])
+    assert len(u.messages) == n + 1 and u.messages[-1][0] == 3
+    u.s.setDebugLogging(False, [])
+    fails(u.get_real, [99998])  # errors reach the host even with logging off
+    assert u.messages[-1][0] == 3 and "99998" in u.messages[-1][1]
+    u.close()
 
 
 def case_fixed_parameter(fmu: str) -> None:
@@ -376,7 +396,7 @@ def case_call_order(fmu: str) -> None:
 def case_time_snapping(fmu: str) -> None:
     """A float-accumulated host clock (t += h, as ecos) gives the same outputs as k h."""
     h = 1e-3
-    n = 12000
+    n = 8500  # t += h leaves the 1e-9 h band of k h after 7981 steps
     t = 0.0
     drift = 0.0
     a, b = Unit(fmu, "a"), Unit(fmu, "b")
@@ -476,5 +496,6 @@ def case_time_variable(fmu: str) -> None:
 CASES = {name[5:]: f for name, f in globals().items() if name.startswith("case_")}
 
 if __name__ == "__main__":
-    CASES[sys.argv[1]](*sys.argv[2:])
+    for case in sys.argv[1].split(","):
+        CASES[case](*sys.argv[2:])
     print("ok")

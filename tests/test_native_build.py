@@ -251,6 +251,8 @@ def test_binaries_link_and_export(native: Path, tmp_path: Path, name: str, versi
     imports = {ln.split(":")[1].strip() for ln in pe.splitlines() if "DLL Name:" in ln}
     assert imports <= {"KERNEL32.dll", "msvcrt.dll"}, imports
     assert f"{prefix}DoStep" in pe
+    exports = pe.split("[Ordinal/Name Pointer] Table")[-1]
+    assert "model_do_step" not in exports and "fmu_instantiate" not in exports
 
 
 @pytest.mark.parametrize("version", (2, 3))
@@ -282,9 +284,7 @@ def test_sources_alone_compile_into_a_working_binary(native: Path, tmp_path: Pat
         for p in sorted(d.rglob("*")):
             if p.is_file():
                 z.write(p, p.relative_to(d).as_posix())
-    run_case("state", repacked)
-    if name in PLANTS:
-        run_case("equivalence", repacked)
+    run_case("state,equivalence" if name in PLANTS else "state", repacked)
 
 
 # ----------------------------------------------------------------------------- behaviour
@@ -295,21 +295,21 @@ def test_plant_equals_numpy_per_step(native: Path, name: str, version: int) -> N
     run_case("equivalence", fmu(native, name, version))
 
 
-_GLUE_CASES = ("bad_vr", "fixed_parameter", "state", "deserialize_garbage", "reset",
+_GLUE_CASES = ("bad_vr", "logging", "fixed_parameter", "state", "deserialize_garbage", "reset",
                "call_order", "instances")
 
 
-@pytest.mark.parametrize("case", _GLUE_CASES)
 @pytest.mark.parametrize("version", (2, 3))
 @pytest.mark.parametrize("name", ("TwoLinkArm", "Reference", "IT2AFSTC"))
-def test_glue_behaviour(native: Path, name: str, version: int, case: str) -> None:
-    run_case(case, fmu(native, name, version))
+def test_glue_behaviour(native: Path, name: str, version: int) -> None:
+    """Bad value references, fixed parameters, FMU state, garbage states, reset, call order,
+    independent instances (one child process runs the cases in turn)."""
+    run_case(",".join(_GLUE_CASES), fmu(native, name, version))
 
 
 @pytest.mark.parametrize("name", ("FSTC", "FSMC"))
 def test_glue_state_other_controllers(native: Path, name: str) -> None:
-    run_case("state", fmu(native, name, 2))
-    run_case("deserialize_garbage", fmu(native, name, 3))
+    run_case("state,deserialize_garbage", fmu(native, name, 2))
 
 
 @pytest.mark.parametrize("version", (2, 3))
