@@ -311,6 +311,7 @@ def test_libcosim_runs_the_native_ssp_like_master_jacobi(ssp2, work):
     for k in names:
         assert np.all(np.isfinite(lc[k])), k
     diff = max(float(np.max(np.abs(lc[k] - m[k][1:]))) for k in names)
+    print(f"libcosim vs master (Jacobi), {SHORT} steps: max |diff| {diff:.3g}")
     assert diff <= 1e-12, f"libcosim vs master (Jacobi): max |diff| = {diff}"
 
 
@@ -471,4 +472,19 @@ def test_sanitized_libraries_run_the_paper_loop(fmi, ssp2, native, work):
     assert rp.returncode == 0, rp.stderr[-3000:]
     a, b = read_csv(d / "asan.csv"), read_csv(d / "plain.csv")
     diff = _max_diff(a, b, _real_keys(b))
+    print(f"FMI {fmi}: ASan/UBSan -O1 libraries vs shipped -O2 binaries: max |diff| {diff:.3g}")
     assert diff <= 1e-9, f"ASan build (-O1) vs the shipped binary (-O2): max |diff| = {diff}"
+
+
+@pytest.mark.parametrize("controller", ["FSTC", "FSMC"])
+def test_c_host_runs_the_baseline_loops(controller, linux_host, native, work):
+    d = work / f"c_{controller}"
+    ssp = _paper_ssp(d, native / "native", controller)
+    write_plan(d / "plan.txt", ssp, steps=SHORT, csv=d / "out.csv")
+    r = run_host([linux_host], d / "plan.txt", timeout=60)
+    assert r.returncode == 0 and r.steps == SHORT, r.stderr[-3000:]
+    out = d / "master.npz"
+    _scenario("master", ssp, SHORT, out)
+    m, c = _load(out), read_csv(d / "out.csv")
+    diff = _max_diff(c, m, _real_keys(m))
+    assert diff == 0.0, f"{controller}: C host vs master: max |diff| = {diff}"
