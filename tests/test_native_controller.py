@@ -499,3 +499,23 @@ def test_sources_compile_clean(tmp_path, cc):
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=folder)
         assert proc.returncode == 0, (name, proc.stderr)
         assert all((folder / s.replace(".c", ".o")).is_file() for s in C_SOURCES)
+
+
+def test_math_sources_compile_clean_with_mingw(tmp_path):
+    """The variants gcc builds above (-Werror) compile -pedantic clean with mingw-w64 too."""
+    cc = "x86_64-w64-mingw32-gcc"
+    if shutil.which(cc) is None:
+        pytest.skip(f"{cc} is not installed (Debian gcc-mingw-w64-x86-64)")
+    from fmu_controller.native_config import C_SOURCES
+
+    for shape in ("paper-ekm", "paper-eiasc", "p2-k3-exhaustive", "paper-nt", "paper-bmm",
+                  "paper-gauss-mean", "FSTC-triangular", "p2-k3-inputs-IT2", "p1-k1-FSMC",
+                  "paper-options"):
+        folder = tmp_path / shape
+        folder.mkdir()
+        (folder / "controller_config.h").write_text(render_controller_config(SHAPES[shape]))
+        cmd = [cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror",
+               f"-I{folder}", f"-I{C_DIR}", "-c",
+               *(str(C_DIR / s) for s in C_SOURCES if s != "controller_model.c")]
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=folder)
+        assert proc.returncode == 0, (shape, proc.stderr)
