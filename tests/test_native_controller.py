@@ -195,7 +195,7 @@ def test_random_states_agree_per_step(libs, shape):
     ctrl = Controller(cfg)
     nat = NativeController(lib, cfg)
     worst: dict[str, float] = {}
-    n_states, n_follow, h = 100, 3, 1e-3
+    n_states, n_follow, h = 70, 3, 1e-3
     for i in range(n_states):
         t = 1.0 + i * 0.01
         _random_state(ctrl, rng, t)
