@@ -433,9 +433,13 @@ def test_model_non_finite_input_discards(model_libs):
 
 @pytest.mark.parametrize("name, var, value, text", [
     ("IT2AFSTC", "lambda[1]", -1.0, "lambda[1] = -1.0 is out of range: must be finite and > 0"),
-    ("IT2AFSTC", "gamma_f[2]", 0.0, "gamma_f[2] = 0.0 is out of range"),
+    ("IT2AFSTC", "gamma_f[2]", 0.0, "rejected by the controller: parameter gamma_f[2] = 0.0 "
+                                    "is out of range: must be > 0"),
+    ("IT2AFSTC", "gamma_f[1]", -1.0, "gamma_f[1] = -1.0 is out of range: must be finite and "
+                                     ">= 0"),
     ("IT2AFSTC", "gamma_g[1,2]", math.nan, "gamma_g[1,2] = nan is out of range"),
     ("IT2AFSTC", "gamma_b[2]", -5.0, "gamma_b[2] = -5.0"),
+    ("IT2AFSTC", "gamma_a[1]", 0.0, "rejected by the controller: parameter gamma_a[1] = 0.0"),
     ("IT2AFSTC", "G_hat0[2,1]", math.inf, "G_hat0[2,1] = inf is not finite"),
     ("IT2AFSTC", "q_range", 0.0, "q_range = 0.0 is out of range"),
     ("IT2AFSTC", "s_range", -1e-3, "s_range = -0.001 is out of range"),
@@ -450,6 +454,16 @@ def test_model_bad_parameter_is_an_error(model_libs, name, var, value, text):
     st, msg = m.initialize()
     assert st == MODEL_ERROR
     assert text in msg and "initialization failed: parameter" in msg
+
+
+def test_model_parameter_checks_in_the_python_slaves_order(model_libs):
+    """The slave's own ranges come before the controller's (a zero rate and a bad range: the
+    range is reported, as ControllerSlave._config_from_parameters does)."""
+    m = NativeModel(*model_libs("IT2AFSTC"))
+    m.set("gamma_f[1]", 0.0)
+    m.set("dq_range", -2.0)
+    st, msg = m.initialize()
+    assert st == MODEL_ERROR and "dq_range = -2.0" in msg and "gamma_f" not in msg
 
 
 def test_model_bad_parameters_match_python_slave_ranges(model_libs):

@@ -1,8 +1,9 @@
 /* controller_model.c - the controller FMUs' model file (fmu_export/c/model.h): maps the FMI
  * variables of the pythonfmu controller FMU of the same name (fmu_slaves.py, ControllerSlave)
  * onto the native controller (controller.h). Behaviour as the Python slave:
- *  - model_initialize checks every parameter (ControllerSlave._config_from_parameters and the
- *    ControllerConfig validation: the same ranges), MODEL_ERROR naming the variable and value;
+ *  - model_initialize checks every parameter (ControllerSlave._config_from_parameters, then
+ *    the ControllerConfig validation: the same ranges in the same order), MODEL_ERROR naming
+ *    the variable and the value;
  *  - model_do_step reads the inputs, refuses a non-finite one (MODEL_DISCARD naming it; the
  *    learned parameters untouched), steps the controller at the (snapped) t and writes u, s, e,
  *    gain_a, gain_b, sigma_min_G and clipped_count (ControllerSlave._step).
@@ -104,21 +105,52 @@ static int read_parameters(const ModelValues *values, int first, int count, int 
     return 0;
 }
 
-/* ControllerSlave._config_from_parameters + ControllerConfig validation (config._validate):
- * lambda > 0, gamma_f > 0, gamma_g > 0, gamma_a, gamma_b > 0 (IT2AFSTC), alpha, beta, mu >= 0,
- * G_hat0 finite, universe radii > 0. */
+/* The second stage of the Python slave: ControllerConfig's validation (config._validate) of
+ * what the slave's own checks let through; the learning rates must be > 0. */
+static int check_positive_rates(const ModelValues *v, const ControllerParams *p,
+                                const ModelLogger *logger)
+{
+    struct {
+        int first, count;
+        const double *values;
+    } rates[4];
+    int n = 0, r, i;
+    char text[40];
+    rates[n].first = R_gamma_f, rates[n].count = CTL_P, rates[n++].values = p->gamma_f;
+    rates[n].first = R_gamma_g, rates[n].count = CTL_P * CTL_K, rates[n++].values = p->gamma_g;
+#if CTL_REACHING == CTL_REACHING_FUZZY_SUPER_TWISTING
+    rates[n].first = R_gamma_a, rates[n].count = CTL_P, rates[n++].values = p->gamma_a;
+    rates[n].first = R_gamma_b, rates[n].count = CTL_P, rates[n++].values = p->gamma_b;
+#endif
+    (void)v;
+    for (r = 0; r < n; ++r)
+        for (i = 0; i < rates[r].count; ++i)
+            if (!(rates[r].values[i] > 0.0)) {
+                format_real(text, sizeof text, rates[r].values[i]);
+                model_log(logger, MODEL_ERROR,
+                          "initialization failed: parameters rejected by the controller: "
+                          "parameter %s = %s is out of range: must be > 0",
+                          real_name(rates[r].first + i), text);
+                return 1;
+            }
+    return 0;
+}
+
+/* ControllerSlave._config_from_parameters (lambda > 0, gamma_f, gamma_g, gamma_a, gamma_b,
+ * alpha, beta, mu >= 0, G_hat0 finite, universe radii > 0, in this order), then the
+ * ControllerConfig validation (the learning rates > 0). */
 static int parameters_from_values(const ModelValues *v, ControllerParams *p,
                                   const ModelLogger *logger)
 {
     int i;
     memset(p, 0, sizeof *p);
     if (read_parameters(v, R_lambda, CTL_P, NEED_POSITIVE, p->lam, logger) ||
-        read_parameters(v, R_gamma_f, CTL_P, NEED_POSITIVE, p->gamma_f, logger) ||
-        read_parameters(v, R_gamma_g, CTL_P * CTL_K, NEED_POSITIVE, p->gamma_g, logger))
+        read_parameters(v, R_gamma_f, CTL_P, NEED_NONNEGATIVE, p->gamma_f, logger) ||
+        read_parameters(v, R_gamma_g, CTL_P * CTL_K, NEED_NONNEGATIVE, p->gamma_g, logger))
         return 1;
 #if CTL_REACHING == CTL_REACHING_FUZZY_SUPER_TWISTING
-    if (read_parameters(v, R_gamma_a, CTL_P, NEED_POSITIVE, p->gamma_a, logger) ||
-        read_parameters(v, R_gamma_b, CTL_P, NEED_POSITIVE, p->gamma_b, logger))
+    if (read_parameters(v, R_gamma_a, CTL_P, NEED_NONNEGATIVE, p->gamma_a, logger) ||
+        read_parameters(v, R_gamma_b, CTL_P, NEED_NONNEGATIVE, p->gamma_b, logger))
         return 1;
 #elif CTL_REACHING == CTL_REACHING_SUPER_TWISTING
     if (read_parameters(v, R_alpha, CTL_P, NEED_NONNEGATIVE, p->alpha, logger) ||
@@ -149,7 +181,7 @@ static int parameters_from_values(const ModelValues *v, ControllerParams *p,
         return 1;
     (void)i;
 #endif
-    return 0;
+    return check_positive_rates(v, p, logger);
 }
 
 /* ControllerSlave._initialize: the controller from the parameters (outputs keep their start
