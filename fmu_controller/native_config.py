@@ -13,6 +13,7 @@ supported values (:data:`SUPPORTED`).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 from collections.abc import Sequence
@@ -41,6 +42,14 @@ C_HEADERS = ("membership.h", "type_reduction.h", "fuzzy_bank.h", "reaching.h", "
 _MAX_EXPONENT = 700.0
 # Largest rule base of one system (keeps the per-step scratch on the stack small).
 _MAX_RULES = 6561
+# Every ControllerConfig field the C code knows (structure, options and tunable values). A field
+# added to ControllerConfig later is refused unless it keeps its default, so a native build
+# never silently drops an option the numpy controller honours.
+_KNOWN_FIELDS = frozenset((
+    "name", "reaching", "fuzzy", "n", "p", "k", "lam", "gamma_f", "gamma_g", "gamma_a",
+    "gamma_b", "alpha", "beta", "mu", "g_hat0", "f_inputs", "g_inputs", "state_radius",
+    "s_radius", "n_sets", "mf", "fou", "t1_width", "type_reduction", "leakage", "theta_bound",
+    "u_max", "dead_zone", "on_invalid"))
 _REACHING = {"fuzzy_super_twisting": 1, "super_twisting": 2, "sign": 3}
 _MF = {"gauss_std": 1, "gauss_mean": 2, "triangular": 3}
 _TYPE_REDUCTION = {"km": 1, "nt": 2, "bmm": 3, "ekm": 4, "eiasc": 5, "exhaustive": 6}
@@ -92,6 +101,15 @@ def check_supported(c: ControllerConfig) -> None:
     the structure of ``c``."""
     if not isinstance(c, ControllerConfig):
         raise TypeError("config: expected a ControllerConfig")
+    for f in dataclasses.fields(c):
+        if f.name in _KNOWN_FIELDS:
+            continue
+        default = f.default if f.default is not dataclasses.MISSING else (
+            f.default_factory() if f.default_factory is not dataclasses.MISSING else None)
+        if getattr(c, f.name) != default:
+            raise ValueError(f"{f.name}: the native controllers do not implement this option; "
+                             f"supported: its default {default!r} only, got "
+                             f"{getattr(c, f.name)!r}")
     if c.mf not in SUPPORTED["mf"]:
         raise ValueError(f"mf: the native controllers implement {SUPPORTED['mf']}, "
                          f"got {c.mf!r}")

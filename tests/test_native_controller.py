@@ -345,6 +345,19 @@ def test_unsupported_structures_refused(change, field):
         render_controller_config(cfg)
 
 
+def test_unknown_option_refused():
+    """A ControllerConfig field the C code does not know is refused unless at its default."""
+    import dataclasses
+
+    @dataclasses.dataclass(frozen=True)
+    class Extended(ControllerConfig):
+        phi: float = 0.0
+
+    render_controller_config(Extended())
+    with pytest.raises(ValueError, match="phi: the native controllers do not implement"):
+        check_supported(Extended(phi=0.1))
+
+
 def test_type1_ignores_type_reduction():
     text = render_controller_config(paper_config("FSTC").replace(type_reduction="ekm"))
     assert "#define CTL_IT2 0" in text
