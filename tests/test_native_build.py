@@ -377,3 +377,23 @@ def test_random_bytes_never_crash(native: Path) -> None:
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           cwd=ROOT, timeout=300)
     assert proc.returncode == 0 and proc.stdout.strip().endswith("ok"), proc.stderr[-3000:]
+
+
+@pytest.mark.parametrize("version", (2, 3))
+@pytest.mark.parametrize("name", NAMES)
+def test_no_global_mutable_state(native: Path, tmp_path: Path, name: str, version: int) -> None:
+    """Every shipped C file compiles (without PIC, so const tables land in .rodata) into an
+    object with no data, BSS or common symbol: no global mutable state anywhere."""
+    import fmpy
+
+    d = _unzip(fmu(native, name, version), tmp_path)
+    src = d / "sources"
+    headers = Path(os.path.dirname(fmpy.__file__)) / "c-code"
+    for c in sorted(src.glob("*.c")):
+        obj = tmp_path / f"{c.stem}.o"
+        subprocess.run(["gcc", "-std=c99", "-O2", "-fno-pic", "-c", "-I", str(src), "-I",
+                        str(headers), str(c), "-o", str(obj)], check=True)
+        syms = subprocess.run(["nm", str(obj)], capture_output=True, text=True,
+                              check=True).stdout.splitlines()
+        writable = [s for s in syms if len(s.split()) == 3 and s.split()[1] in "bBdDgGsScC"]
+        assert writable == [], (c.name, writable)
