@@ -271,6 +271,38 @@ def case_logging(fmu: str) -> None:
     u.close()
 
 
+def case_null_pointers(fmu: str) -> None:
+    """NULL instances, NULL value-reference / value arrays, a NULL category list: fmi2Error,
+    never a crash; the instance steps on."""
+    from ctypes import c_double, c_uint32
+
+    u, ref = Unit(fmu, "a"), Unit(fmu, "b")
+    u.init()
+    ref.init()
+    s, c = u.s, u.s.component
+    v = u.version
+    buf = (c_double * 2)()
+    get = s.fmi2GetReal if v == 2 else s.fmi3GetFloat64
+    set_ = s.fmi2SetReal if v == 2 else s.fmi3SetFloat64
+    extra = () if v == 2 else (2,)
+    fails(get, c, None, 2, buf, *extra)
+    fails(set_, c, None, 2, buf, *extra)
+    vrs = (c_uint32 * 2)(0, 1)
+    fails(get, c, vrs, 2, None, *extra)
+    fails(set_, c, vrs, 2, None, *extra)
+    if v == 2:
+        fails(s.fmi2DoStep, None, 0.0, 1e-3, 1)
+        fails(s.fmi2SetDebugLogging, c, 1, 3, None)
+        fails(s.fmi2GetFMUstate, c, None)
+    else:
+        fails(s.fmi3DoStep, None, 0.0, 1e-3, False, None, None, None, None)
+        fails(s.fmi3SetDebugLogging, c, True, 3, None)
+        fails(s.fmi3GetFMUState, c, None)
+    assert drive(u, 0, 20) == drive(ref, 0, 20)
+    u.close()
+    ref.close()
+
+
 def case_fixed_parameter(fmu: str) -> None:
     """A fixed parameter set after initialization is ignored with a warning."""
     u = Unit(fmu)

@@ -295,8 +295,8 @@ def test_plant_equals_numpy_per_step(native: Path, name: str, version: int) -> N
     run_case("equivalence", fmu(native, name, version))
 
 
-_GLUE_CASES = ("bad_vr", "logging", "fixed_parameter", "state", "deserialize_garbage", "reset",
-               "call_order", "instances")
+_GLUE_CASES = ("bad_vr", "null_pointers", "logging", "fixed_parameter", "state",
+               "deserialize_garbage", "reset", "call_order", "instances")
 
 
 @pytest.mark.parametrize("version", (2, 3))

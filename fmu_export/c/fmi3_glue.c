@@ -230,6 +230,10 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
     size_t i;
     INSTANCE(instance, fn);
     if (check_arrays(inst, fn, nValueReferences, values, nValues) != fmi3OK) return fmi3Error;
+    if (nValueReferences > 0 && valueReferences == NULL) {
+        fmu_log(inst, MODEL_ERROR, "%s: a NULL value-reference array", fn);
+        return fmi3Error;
+    }
     for (i = 0; i < nValueReferences; i++)
         if (valueReferences[i] != FMU_TIME_VR
             && fmu_check_get(inst, fn, MODEL_REAL, &valueReferences[i], 1) != MODEL_OK)
