@@ -178,6 +178,11 @@ def case_equivalence(fmu: str) -> None:
                                {"integrator": "rk4", "substep": 1e-4}),
                     ({"coriolis": "paper", "mass_variation": False},
                      {"coriolis_paper": True, "mass_variation": False})]
+        u = Unit(fmu)
+        assert u.get_real(list(ARM_X)) == [1.2, 0.4, 0.0, 0.0]  # x0, before initialization
+        u.set(**{"q0[2]": -0.3})
+        assert u.get_real(list(ARM_X)) == [1.2, -0.3, 0.0, 0.0]
+        u.close()
         for py, fm in settings:
             u = Unit(fmu)
             strings = {k: v for k, v in fm.items() if isinstance(v, str)}
@@ -211,11 +216,20 @@ def case_equivalence(fmu: str) -> None:
             u.close()
     else:
         u = Unit(fmu)
+        names = [f"{b}[{i}]" for b in ("q_ref", "dq_ref", "ddq_ref") for i in (1, 2)]
+        # published at instantiation already, as the pythonfmu slave does
+        assert u.get_real(names) == SinusoidReference().values(0.0)
         params = {"amplitude[1]": 0.7, "omega[2]": 2.5, "phase[1]": 0.3, "offset[2]": -0.2}
-        u.init(0.0, **params)
         ref = SinusoidReference(amplitude=(0.7, 1.0), omega=(1.0, 2.5), phase=(0.3, math.pi / 2),
                                 offset=(0.0, -0.2))
-        names = [f"{b}[{i}]" for b in ("q_ref", "dq_ref", "ddq_ref") for i in (1, 2)]
+        if u.version == 2:
+            u.s.setupExperiment(startTime=0.0)
+            u.s.enterInitializationMode()
+        else:
+            u.s.enterInitializationMode(startTime=0.0)
+        u.set(**params)
+        assert u.get_real(names) == ref.values(0.0)  # recomputed in initialization mode
+        u.s.exitInitializationMode()
         assert u.get_real(names) == ref.values(0.0)
         h = 1e-3
         for k in range(3000):
