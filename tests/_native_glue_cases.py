@@ -465,6 +465,21 @@ def case_time_snapping(fmu: str) -> None:
     b.close()
 
 
+def case_off_grid(fmu: str) -> None:
+    """A host that changes its step to a non-multiple of its first one: the times are used as
+    given (no snapping off the grid); the reference publishes x_d(t + h)."""
+    u = Unit(fmu)
+    u.init()
+    ref = SinusoidReference()
+    names = [f"{b}[{i}]" for b in ("q_ref", "dq_ref", "ddq_ref") for i in (1, 2)]
+    t = 0.0
+    for h in (1e-3, 1e-3, 0.7e-3, 0.3e-3, 2e-3, 1.3e-3):
+        u.step(t, h)
+        assert u.get_real(names) == ref.values(t + h), (t, h)
+        t += h
+    u.close()
+
+
 def case_nan_input(fmu: str) -> None:
     """A NaN input: fmi2Discard naming the variable and the value, latched."""
     u = Unit(fmu)

@@ -397,3 +397,85 @@ def test_no_global_mutable_state(native: Path, tmp_path: Path, name: str, versio
                               check=True).stdout.splitlines()
         writable = [s for s in syms if len(s.split()) == 3 and s.split()[1] in "bBdDgGsScC"]
         assert writable == [], (c.name, writable)
+
+
+def test_off_grid_steps_are_not_snapped(native: Path) -> None:
+    run_case("off_grid", fmu(native, "Reference", 2))
+
+
+# ----------------------------------------------------------------------------- unit tests
+
+def test_parse_fmi_versions() -> None:
+    from fmu_export.native_build import parse_fmi_versions
+
+    assert parse_fmi_versions("2") == (2,)
+    assert parse_fmi_versions("3,2") == (2, 3)
+    for bad in ("", "1", "2,4", "x", "2;3"):
+        with pytest.raises(ValueError, match="--fmi must be 2, 3 or 2,3"):
+            parse_fmi_versions(bad)
+
+
+_MINI = b"""<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="2.0" modelName="Mini" guid="{x}" description="d"
+    generationTool="pythonfmu" variableNamingConvention="structured">
+  <CoSimulation modelIdentifier="Mini" canGetAndSetFMUstate="true"
+      canNotUseMemoryManagementFunctions="true"/>
+  <DefaultExperiment startTime="0.0" stopTime="1.0" stepSize="0.1"/>
+  <VendorAnnotations><Tool name="it2afstc-fmu"><Build python="3.11"/></Tool></VendorAnnotations>
+  <ModelVariables>
+    <ScalarVariable name="u" valueReference="0" causality="input" variability="continuous">
+      <Real start="0.0"/></ScalarVariable>
+    <ScalarVariable name="y" valueReference="1" causality="output" variability="continuous"
+        initial="calculated"><Real unit="rad"/></ScalarVariable>
+    <ScalarVariable name="mode" valueReference="2" causality="parameter" variability="fixed">
+      <String start="dp5"/></ScalarVariable>
+    <ScalarVariable name="n" valueReference="3" causality="parameter" variability="fixed">
+      <Integer start="3"/></ScalarVariable>
+  </ModelVariables>
+  <ModelStructure>
+    <Outputs><Unknown index="2" dependencies="1"/></Outputs>
+    <InitialUnknowns><Unknown index="2" dependencies="3 4"/></InitialUnknowns>
+  </ModelStructure>
+</fmiModelDescription>"""
+
+
+def test_native_model_description_fmi2() -> None:
+    from fmu_export.native_build import native_model_description
+
+    md = ET.fromstring(native_model_description(_MINI, "{g}", ["a.c", "a.h", "b.c"],
+                                                {"kind": "native"}, 2))
+    assert md.get("guid") == "{g}" and "native_build" in md.get("generationTool")
+    cs = md.find("CoSimulation")
+    assert cs.get("canNotUseMemoryManagementFunctions") == "false"
+    assert [f.get("name") for f in cs.iter("File")] == ["a.c", "b.c"]
+    assert [b.attrib for b in md.iter("Build")] == [{"kind": "native"}]
+    assert _variables2(md) == _variables2(ET.fromstring(_MINI))
+
+
+def test_native_model_description_fmi3() -> None:
+    from fmu_export.native_build import native_model_description
+
+    md = ET.fromstring(native_model_description(_MINI, "{g}", [], {"kind": "native"}, 3))
+    assert md.get("fmiVersion") == "3.0" and md.get("instantiationToken") == "{g}"
+    tags = [(el.tag, el.get("name"), el.get("valueReference")) for el in md.find("ModelVariables")]
+    assert tags == [("Float64", "time", "4"), ("Float64", "u", "0"), ("Float64", "y", "1"),
+                    ("String", "mode", "2"), ("Int32", "n", "3")]
+    mode = md.find("ModelVariables/String")
+    assert mode.get("start") is None and mode.find("Start").get("value") == "dp5"
+    assert [(o.get("valueReference"), o.get("dependencies"))
+            for o in md.iter("Output")] == [("1", "0")]
+    assert [(o.get("valueReference"), o.get("dependencies"))
+            for o in md.iter("InitialUnknown")] == [("1", "2 3")]
+    assert md.find("Annotations/Annotation").get("type") == "it2afstc-fmu"
+
+
+def test_unknown_name_refused(tmp_path: Path) -> None:
+    from fmu_export.native_build import build_native_all, build_native_fmu
+
+    with pytest.raises(ValueError, match="unknown native FMU 'Nope'"):
+        build_native_fmu("Nope", tmp_path)
+    with pytest.raises(ValueError, match="must match"):
+        build_native_fmu("../evil", tmp_path)
+    with pytest.raises(ValueError, match="FMI version"):
+        build_native_all(tmp_path, ["Reference"], (4,))
+    assert not any(tmp_path.iterdir())
