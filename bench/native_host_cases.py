@@ -52,7 +52,7 @@ def native_fmu_dir(workdir: Path) -> Path:
 
 def _master_wall(ssp: Path, t_end: float, h: float) -> tuple[float, float]:
     """(stepping wall time, processor time of the whole ``run`` call) in seconds."""
-    from cosim.master import Master
+    from cosim.engine.master import Master
 
     m = Master(ssp, step=h)
     c0 = time.process_time()
@@ -128,13 +128,14 @@ def bench_c_loop(workdir: Path, t_end: float = 20.0, h: float = 1e-3,
 
 def _campaign(fmu_dir: Path, out: Path, runs: int, stop: float, workers: int) -> dict:
     from bench.campaign_cases import SPEC
-    from cosim.campaign import _make_client, load_spec, run_campaign
+    from cosim.campaign.execute import make_client, run_campaign
+    from cosim.campaign.spec import load_spec
 
     out.mkdir(parents=True, exist_ok=True)
     spec_path = out / "spec.toml"
     spec_path.write_text(SPEC.format(runs=runs, stop=stop, fmus=fmu_dir))
     spec = load_spec(spec_path)
-    client, cluster = _make_client(workers, None)
+    client, cluster = make_client(workers, None)
     try:
         client.wait_for_workers(workers, timeout=120)
         meta = run_campaign(spec, out / "run", client=client, quiet=True, report=False)

@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def run_master(ssp: str, steps: int, out: str, algorithm: str = "gauss-seidel") -> None:
-    from cosim.master import Master
+    from cosim.engine.master import Master
 
     res = Master(ssp, step=H, algorithm=algorithm).run(stop_time=steps * H)
     if not res.ok:
@@ -38,7 +38,7 @@ def run_fmpy(fmi: int, ssp: str, steps: int, out: str, overrides: list[str]) -> 
     from fmpy.fmi2 import FMU2Slave
     from fmpy.fmi3 import FMU3Slave
 
-    from cosim.master import Master
+    from cosim.engine.master import Master
 
     with Master(ssp, step=H) as m:
         order, system = list(m.order), m.system

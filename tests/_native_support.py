@@ -2,10 +2,10 @@
 plain C host ``tests/c_host/loop_host.c`` (Linux, win64, sanitizers), write its plan from an SSP
 and the FMUs' model descriptions, run it in a subprocess and read its results back.
 
-The C host runs a system Gauss-Seidel exactly as ``cosim.master.Master`` does (see the comment
-at the top of ``loop_host.c``); :func:`write_plan` takes the order, connections and parameters
-from the SSP through this project's own reader, the value references and types from each FMU's
-model description (fmpy's reader), so nothing here is specific to the paper loop.
+The C host runs a system Gauss-Seidel exactly as ``cosim.engine.master.Master`` does (see the
+comment at the top of ``loop_host.c``); :func:`write_plan` takes the order, connections and
+parameters from the SSP through this project's own reader, the value references and types from
+each FMU's model description (fmpy's reader), so nothing here is specific to the paper loop.
 """
 
 from __future__ import annotations
@@ -148,14 +148,14 @@ def write_plan(path: Path, ssp: Path, fmi: int = 2, platform: str = "linux64",
     """Write the C host's plan for the system of ``ssp`` and return the recorded names.
 
     Order, connections and parameters (the SSP's, updated with ``params``) are those
-    ``cosim.master.Master`` uses; value references and types come from each FMU's model
+    ``cosim.engine.master.Master`` uses; value references and types come from each FMU's model
     description. ``fmi=3`` needs FMI 3.0 FMUs in the SSP. ``record``: ``"Comp.var"`` names
     (default: every Real output of every component, in component order). ``fmus``:
     component -> FMU file replacing the SSP's (e.g. the FMI 3.0 twin of each FMU).
     """
     from fmpy import read_model_description
 
-    from cosim.master import Master
+    from cosim.engine.master import Master
 
     unzip_root = Path(unzip_root or path.parent / "unzipped")
     with Master(ssp, step=step) as m:

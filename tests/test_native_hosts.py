@@ -137,7 +137,7 @@ def _dahlquist_fmu(dest: Path) -> Path:
 @pytest.fixture(scope="module")
 def dahlquist_ssp(work) -> Path:
     """Two Dahlquist FMUs in a chain (A.x -> B.u), both parametrised."""
-    from cosim.ssp import Connection, System, write_ssp
+    from cosim.engine.ssp import Connection, System, write_ssp
 
     fmu = _dahlquist_fmu(work / "dahlquist")
     system = System(name="chain", components={"A": fmu, "B": fmu},

@@ -22,11 +22,14 @@ def _run_through_fmus(args: argparse.Namespace) -> dict[str, Any]:
     return run_paper_through_fmus(
         args.out, t_end=args.t_end, ss_start=args.ss_start, fmu_dir=args.fmu_dir,
         algorithm=args.algorithm, figures=not args.no_figures,
-        progress=None if args.quiet else print,
+        progress=None if args.quiet else print, native=args.native,
     )
 
 
 def _cmd_paper(args: argparse.Namespace, fmu_handler: Callable | None) -> int:
+    if getattr(args, "in_process", False) and getattr(args, "native", False):
+        raise ValueError("--native and --in-process exclude each other (--native runs the "
+                         "native FMUs, --in-process no FMU)")
     if getattr(args, "in_process", False):
         res = run_paper_in_process(
             args.out, t_end=args.t_end, ss_start=args.ss_start,
@@ -48,10 +51,11 @@ def _cmd_paper(args: argparse.Namespace, fmu_handler: Callable | None) -> int:
 def add_paper_parser(subparsers, fmu_handler: Callable | None = None):
     """Add ``paper`` to an ``argparse`` subparsers object.
 
-    ``cosim paper [--out DIR] [--in-process] [--t-end 20] [--ss-start 5] [--fmu-dir DIR]
-    [--algorithm gauss-seidel|jacobi] [--no-figures] [--quiet]``: through the FMUs by default
-    (:func:`cosim.study.paper_fmu.run_paper_through_fmus`, building missing or stale FMUs),
-    in-process with ``--in-process`` (:func:`run_paper_in_process`). ``fmu_handler(args) ->
+    ``cosim paper [--out DIR] [--in-process | --native] [--t-end 20] [--ss-start 5]
+    [--fmu-dir DIR] [--algorithm gauss-seidel|jacobi] [--no-figures] [--quiet]``: through the
+    FMUs by default (:func:`cosim.study.paper_fmu.run_paper_through_fmus`, building missing or
+    stale FMUs), through the native FMUs with ``--native``, in-process with ``--in-process``
+    (:func:`run_paper_in_process`). ``fmu_handler(args) ->
     dict`` replaces the FMU path (tests). Returns the new sub-parser. Both ``func`` and
     ``handler`` defaults are set to the command function.
     """
@@ -61,6 +65,9 @@ def add_paper_parser(subparsers, fmu_handler: Callable | None = None):
     p.add_argument("--out", default="results/paper", help="output folder (default results/paper)")
     p.add_argument("--fmu-dir", default=None,
                    help="folder of the FMUs; missing or stale ones are built (default dist/)")
+    p.add_argument("--native", action="store_true",
+                   help="run the native (C) FMI 2.0 FMUs of FMU_DIR/native/ (built there when "
+                        "missing or stale) instead of the pythonfmu ones")
     p.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"), default="gauss-seidel",
                    help="master algorithm for the FMU runs (default gauss-seidel)")
     p.add_argument("--t-end", type=float, default=20.0, help="run length (s), default 20")

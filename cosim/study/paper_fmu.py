@@ -4,7 +4,8 @@ Builds the FMUs that are missing or stale (their recorded source hash differs fr
 sources'), writes the paper loop as SSP files next to the results, runs the five runs of
 DESIGN.md section 3 under :class:`cosim.master.Master` and writes the same ``metrics.json``,
 CSVs, figures and ``report.md`` as the in-process runner (:mod:`cosim.study.experiments`), plus
-``steps_per_s`` per run.
+``steps_per_s`` per run. ``native=True`` (``cosim paper --native``) runs the same study through
+the native (C) FMI 2.0 FMUs of ``<fmu_dir>/native/``, built there when missing or stale.
 """
 
 from __future__ import annotations
@@ -97,6 +98,7 @@ def run_paper_through_fmus(
     figures: bool = True,
     csv: bool = True,
     progress: Callable[[str], None] | None = None,
+    native: bool = False,
 ) -> dict[str, Any]:
     """Run the paper's study through the FMUs and write its results into ``out_dir``.
 
@@ -110,6 +112,10 @@ def run_paper_through_fmus(
         Where the FMUs are (default ``<checkout>/dist``); missing or stale ones are built there.
     algorithm : ``"gauss-seidel"`` (controller, plant, reference: no added delay) or
         ``"jacobi"`` (one sample of delay on u, as libcosim).
+    native : bool
+        Run the native (C) FMI 2.0 FMUs of ``<fmu_dir>/native/`` instead; missing or stale
+        ones are built there (:func:`fmu_export.native_cache.ensure_native_built`, against the
+        pythonfmu FMUs of ``fmu_dir``, which are kept fresh first: they are the contract).
 
     Returns
     -------
@@ -122,8 +128,15 @@ def run_paper_through_fmus(
     fmus = Path(fmu_dir) if fmu_dir is not None else _ROOT / "dist"
     names = sorted({PAPER_FMU[r.name] for r in runs} | {"TwoLinkArm", "Reference"})
     rebuilt = load_build_script().ensure_built(fmus, names)
+    kind = "FMUs"
+    if native:
+        from fmu_export.native_cache import ensure_native_built
+
+        rebuilt += ensure_native_built(fmus, names)
+        fmus, kind = fmus / "native", "native FMUs"
     if progress is not None and rebuilt:
-        progress("built " + ", ".join(p.name for p in rebuilt))
+        progress("built " + ", ".join(f"native/{p.name}" if p.parent.name == "native"
+                                      else p.name for p in rebuilt))
     ssp_files: dict[str, Path] = {}
     trajs: dict[str, Trajectory] = {}
     steps_per_s: dict[str, float] = {}
@@ -135,7 +148,8 @@ def run_paper_through_fmus(
                             fmus / "Reference.fmu", stop_time=t_end)
         ssp_files[run.name] = ssp
         if progress is not None:
-            progress(f"running {run.name} through {fmu}.fmu ({t_end:g} s, {algorithm})")
+            progress(f"running {run.name} through {fmus.name}/{fmu}.fmu ({t_end:g} s, "
+                     f"{algorithm})")
         t0 = time.perf_counter()
         result = Master(ssp, step=run.h, algorithm=algorithm).run(
             stop_time=t_end, params=paper_parameters(run), quiet=progress is None)
@@ -144,7 +158,7 @@ def run_paper_through_fmus(
                                     {"coriolis": run.coriolis, "integrator": run.integrator,
                                      "substep": run.substep,
                                      "x0": list(run.x0), "algorithm": algorithm,
-                                     "ssp": ssp.name})
+                                     "ssp": ssp.name, "native": native})
         tr.wall_s = wall
         trajs[run.name] = tr
         steps_per_s[run.name] = result.steps / result.wall_s if result.wall_s > 0 else 0.0
@@ -152,7 +166,7 @@ def run_paper_through_fmus(
                               figures=figures, csv=csv,
                               extra_metrics={n: {"steps_per_s": v} for n, v in
                                              steps_per_s.items()},
-                              settings_extra={"co-simulation": f"FMUs under cosim.master "
+                              settings_extra={"co-simulation": f"{kind} under cosim.master "
                                                                f"({algorithm})"})
     res["ssp"] = ssp_files
     res["rebuilt"] = rebuilt
