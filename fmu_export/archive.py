@@ -13,7 +13,7 @@ from pathlib import Path
 from xml.dom.minidom import parseString
 from xml.etree import ElementTree as ET
 
-__all__ = ["ZIP_DATE", "rewrite_archive"]
+__all__ = ["ZIP_DATE", "rewrite_archive", "write_archive"]
 
 #: The timestamp of every archive entry.
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)
@@ -37,6 +37,12 @@ def rewrite_archive(src: Path, dest: Path, guid: str) -> None:
     md.attrib.pop("generationDateAndTime", None)
     xml = parseString(ET.tostring(md, encoding="UTF-8")).toprettyxml(indent="  ", encoding="UTF-8")
     entries["modelDescription.xml"] = xml
+    write_archive(entries, dest)
+
+
+def write_archive(entries: dict[str, bytes], dest: Path) -> Path:
+    """Write an FMU archive reproducibly: sorted entries, fixed timestamps and permissions,
+    ZIP_DEFLATED; atomically (a ``.fmu.part`` file renamed at the end). Returns ``dest``."""
     tmp = dest.with_suffix(".fmu.part")
     with zipfile.ZipFile(tmp, "w") as zout:
         for arcname in sorted(entries):
@@ -46,3 +52,4 @@ def rewrite_archive(src: Path, dest: Path, guid: str) -> None:
             zi.create_system = 3
             zout.writestr(zi, entries[arcname], compresslevel=9)
     tmp.replace(dest)
+    return dest

@@ -40,6 +40,7 @@ from typing import Any
 from xml.dom.minidom import parseString
 from xml.etree import ElementTree as ET
 
+from .archive import write_archive
 from .native_variables import parse_variables, variables_header, variables_source
 
 __all__ = [
@@ -82,7 +83,6 @@ NATIVE_FMUS: dict[str, tuple[str, ...]] = {
 _CONTROLLERS = ("IT2AFSTC", "FSTC", "FSMC")
 _CFLAGS = ("-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-ffp-contract=off",
            "-fvisibility=hidden")
-_ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 _VENDOR = "it2afstc-fmu"
 
 
@@ -402,24 +402,6 @@ def _build_description(name: str, source_files: Sequence[str]) -> bytes:
     return _pretty(root)
 
 
-# ----------------------------------------------------------------------------- archives
-
-def _write_archive(entries: dict[str, bytes], dest: Path) -> Path:
-    """Reproducible FMU archive: sorted entries, fixed dates, deflated, written atomically.
-
-    Same settings as the pythonfmu FMUs' writer (``build_fmus._rewrite_archive``)."""
-    tmp = dest.with_suffix(".fmu.part")
-    with zipfile.ZipFile(tmp, "w") as zout:
-        for arcname in sorted(entries):
-            zi = zipfile.ZipInfo(arcname, date_time=_ZIP_DATE)
-            zi.compress_type = zipfile.ZIP_DEFLATED
-            zi.external_attr = 0o644 << 16
-            zi.create_system = 3
-            zout.writestr(zi, entries[arcname], compresslevel=9)
-    tmp.replace(dest)
-    return dest
-
-
 # ----------------------------------------------------------------------------- builds
 
 def _check_name(name: str) -> None:
@@ -454,7 +436,7 @@ def _build_from_contract(name: str, model_description: bytes, out: Path, fmi_ver
         entries["sources/buildDescription.xml"] = _build_description(name, sorted(files))
     dest = output_path(out, name, fmi_version)
     dest.parent.mkdir(parents=True, exist_ok=True)
-    return _write_archive(entries, dest)
+    return write_archive(entries, dest)
 
 
 def build_native_fmu(name: str, out: str | Path, fmi_version: int = 2,
