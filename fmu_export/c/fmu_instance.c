@@ -713,7 +713,8 @@ ModelStatus fmu_deserialize(FmuInstance *inst, const char *fn, const unsigned ch
                 "(header magic/version/size)", fn);
         return MODEL_ERROR;
     }
-    if (get32(in + 12) != (uint32_t)inst->fmi_version || get64(in + 24) != build_token(inst->data_size)
+    if (get32(in + 12) != (uint32_t)inst->fmi_version
+        || get64(in + 24) != build_token(inst->data_size)
         || get64(in + 40) != (uint64_t)inst->data_size) {
         fmu_log(inst, MODEL_ERROR, "%s: the state was serialized by another FMU, build or FMI "
                 "version (token differs)", fn);
