@@ -37,6 +37,7 @@ pytestmark = pytest.mark.fmu
 HERE = Path(__file__).resolve().parent
 SCENARIOS = HERE / "_native_scenarios.py"
 BAD_INPUT_SRC = HERE / "c_host" / "bad_input_host.c"
+BAD_INPUT3_SRC = HERE / "c_host" / "bad_input_host3.c"
 H = 1e-3
 FULL = 20000  # 20 s at 1 ms: the paper run
 SHORT = 2000  # 2 s: hosts that are slow (libcosimpy records through Python) or wine
@@ -349,23 +350,34 @@ _BAD = {  # per FMU: a Real input, a Real output, a bad parameter, an Integer/Bo
 }
 
 
+def _source_files(d: Path) -> list[Path]:
+    """The C files an unzipped native FMU lists (FMI 2.0: ``<SourceFiles>``; FMI 3.0:
+    ``sources/buildDescription.xml``)."""
+    from xml.etree import ElementTree as ET
+
+    root = ET.parse(d / "modelDescription.xml").getroot()
+    if root.get("fmiVersion", "").startswith("2"):
+        names = [f.get("name") for f in root.iterfind("CoSimulation/SourceFiles/File")]
+    else:
+        bd = ET.parse(d / "sources" / "buildDescription.xml").getroot()
+        names = [f.get("name") for f in bd.iter("SourceFile")]
+    assert names, f"{d.name}: no source files listed"
+    return [d / "sources" / n for n in names]
+
+
 def _compile_sanitized(fmu: Path, dest: Path) -> tuple[Path, object]:
-    """The bad-input host linked statically with the FMU's shipped sources (its
-    ``sources/`` as the model description lists them), under ASan + UBSan."""
+    """The bad-input host of the FMU's FMI version linked statically with the FMU's shipped
+    sources, under ASan + UBSan."""
     from fmpy import read_model_description
 
     d = extract(fmu, dest)
     md = read_model_description(str(d))
-    from xml.etree import ElementTree as ET
-
-    root = ET.parse(d / "modelDescription.xml").getroot()
-    srcs = [d / "sources" / f.get("name") for f in root.iterfind("CoSimulation/SourceFiles/File")]
-    assert srcs, f"{fmu.name}: no SourceFiles in the model description"
+    harness = BAD_INPUT_SRC if md.fmiVersion.startswith("2") else BAD_INPUT3_SRC
     exe = dest / f"{fmu.stem}_asan"
     cmd = ["gcc", "-std=c99", "-O1", "-g", "-fno-omit-frame-pointer", "-ffp-contract=off",
            "-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-Wall", "-Wextra",
-           f"-I{d / 'sources'}", f"-I{fmpy_include()}", str(BAD_INPUT_SRC), *map(str, srcs),
-           "-lm", "-o", str(exe)]
+           f"-I{d / 'sources'}", f"-I{fmpy_include()}", str(harness),
+           *map(str, _source_files(d)), "-lm", "-o", str(exe)]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, f"{fmu.name}: {' '.join(cmd)}\n{proc.stderr[-3000:]}"
     return exe, md
@@ -382,9 +394,11 @@ def _bad_args(md, name: str, cycles: int) -> list[str]:
     return args
 
 
+@pytest.mark.parametrize("fmi", [2, 3])
 @pytest.mark.parametrize("name", list(_BAD))
-def test_sanitized_sources_survive_bad_input_and_cycles(name, native, work):
-    exe, md = _compile_sanitized(native / "native" / f"{name}.fmu", work / "asan" / name)
+def test_sanitized_sources_survive_bad_input_and_cycles(name, fmi, native, work):
+    sub = "native" if fmi == 2 else "native-fmi3"
+    exe, md = _compile_sanitized(native / sub / f"{name}.fmu", work / f"asan{fmi}" / name)
     env = clean_env({"ASAN_OPTIONS": "detect_leaks=1:halt_on_error=1:abort_on_error=0",
                      "UBSAN_OPTIONS": "halt_on_error=1:print_stacktrace=1"})
     proc = subprocess.run([str(exe), *_bad_args(md, name, 10000)], capture_output=True,
@@ -395,7 +409,8 @@ def test_sanitized_sources_survive_bad_input_and_cycles(name, native, work):
     assert "runtime error" not in proc.stderr, report
     assert proc.returncode == 0, report
     assert "CYCLES 10000" in proc.stdout and "FAILURES 0" in proc.stdout, report
-    assert "LIVE_BLOCKS 0" in proc.stdout
+    if fmi == 2:  # FMI 2.0: every block went through the host's allocateMemory/freeMemory
+        assert "LIVE_BLOCKS 0" in proc.stdout
 
 
 def test_valgrind_on_the_c_host_paper_loop(ssp2, work):
@@ -423,19 +438,14 @@ def _sanitized_fmu(fmu: Path, dest: Path) -> Path:
 
     d = extract(fmu, dest / "src")
     root = ET.parse(d / "modelDescription.xml").getroot()
-    if root.get("fmiVersion", "").startswith("2"):
-        files = [f.get("name") for f in root.iterfind("CoSimulation/SourceFiles/File")]
-        plat, ident = "linux64", root.find("CoSimulation").get("modelIdentifier")
-    else:
-        bd = ET.parse(d / "sources" / "buildDescription.xml").getroot()
-        files = [f.get("name") for f in bd.iter("SourceFile")]
-        plat, ident = "x86_64-linux", root.find("CoSimulation").get("modelIdentifier")
-    assert files, f"{fmu}: no source files listed"
+    plat = "linux64" if root.get("fmiVersion", "").startswith("2") else "x86_64-linux"
+    ident = root.find("CoSimulation").get("modelIdentifier")
+    files = _source_files(d)
     lib = dest / f"{ident}.so"
     cmd = ["gcc", "-std=c99", "-O1", "-g", "-fPIC", "-shared", "-fno-omit-frame-pointer",
            "-ffp-contract=off", "-fsanitize=address,undefined", "-fno-sanitize-recover=all",
            f"-I{d / 'sources'}", f"-I{fmpy_include()}",
-           *[str(d / "sources" / f) for f in files], "-lm", "-o", str(lib)]
+           *map(str, files), "-lm", "-o", str(lib)]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, f"{fmu.name}: {proc.stderr[-3000:]}"
     out = dest / fmu.name
