@@ -379,8 +379,8 @@ def test_random_bytes_never_crash(native: Path) -> None:
     assert proc.returncode == 0 and proc.stdout.strip().endswith("ok"), proc.stderr[-3000:]
 
 
-@pytest.mark.parametrize("version", (2, 3))
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize(("name", "version"),
+                         [*((n, 2) for n in NAMES), ("IT2AFSTC", 3)])  # FMI 3.0: its glue
 def test_no_global_mutable_state(native: Path, tmp_path: Path, name: str, version: int) -> None:
     """Every shipped C file compiles (without PIC, so const tables land in .rodata) into an
     object with no data, BSS or common symbol: no global mutable state anywhere."""
