@@ -274,7 +274,13 @@ class FmiAdapter(Fmi2Slave):
     def _lookup(self, vr: int, type_name: str) -> Var | None:
         var = self.vars.get(vr)
         if var is None or type(var).__name__ != type_name:
-            self._note_failure(f"value reference {vr} is not a {type_name} variable")
+            what = "no variable" if var is None else \
+                f"{self.specs[vr].name}, a {self.specs[vr].type}"
+            # a host error, not a model failure: logged with status error, never latched
+            # (pythonfmu 0.7.0 maps a Python exception to fmi2Fatal and frees the instance,
+            # so the call itself returns fmi2OK with the type's default value)
+            self._note_error(f"value reference {vr} is not a {type_name} variable ({what}); "
+                             "the call is ignored")
             return None
         return self.specs[vr]
 
@@ -353,6 +359,18 @@ class FmiAdapter(Fmi2Slave):
         self._set(vrs, values, "String")
 
     # ------------------------------------------------------------------ failure handling
+    def _note_error(self, message: str) -> None:
+        """Log a refused call with status error and on stderr; the instance stays healthy."""
+        text = f"{type(self).__name__} instance '{self.instance_name}': {message}"
+        try:
+            self.log(text, Fmi2Status.error)
+        except Exception:  # noqa: BLE001
+            pass
+        try:
+            print(text, file=sys.stderr, flush=True)
+        except Exception:  # noqa: BLE001
+            pass
+
     def _note_failure(self, message: str) -> None:
         """Latch a failure (first message wins), log it with status discard and on stderr."""
         text = f"{type(self).__name__} instance '{self.instance_name}': {message}"
@@ -389,6 +407,10 @@ class FmiAdapter(Fmi2Slave):
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         """One communication step; False (fmi2Discard) on any problem, latched."""
+        if self.phase == "terminated":
+            self._note_error(f"doStep at t = {current_time!r} after fmi2Terminate is refused "
+                             "(only fmi2Reset or fmi2FreeInstance may follow)")
+            return False
         if self.failed is not None:
             self._note_failure(f"step at t = {current_time!r} refused: the instance failed earlier "
                                f"({self.failed})")
@@ -407,7 +429,7 @@ class FmiAdapter(Fmi2Slave):
         return False
 
     def terminate(self) -> None:  # noqa: D102
-        pass
+        self.phase = "terminated"
 
     # ------------------------------------------------------------------ FMU state
     def _get_fmu_state(self) -> dict[str, Any]:
@@ -425,24 +447,58 @@ class FmiAdapter(Fmi2Slave):
             self._note_failure(f"getting the FMU state failed: {exc}")
             return {"invalid": True}
 
-    def _set_fmu_state(self, state: dict[str, Any]) -> None:
-        """Restore a snapshot of :meth:`_get_fmu_state` (copied: the stored one stays intact)."""
+    @staticmethod
+    def _fmu_state_from_bytes(state: bytes) -> dict[str, Any]:
+        """Decode a serialized state; bytes that are not one give a marker that
+        :meth:`_set_fmu_state` refuses (pythonfmu 0.7.0 turns an exception here into
+        fmi2Fatal and frees the instance)."""
         try:
-            if not isinstance(state, dict) or state.get("invalid") or "v" not in state:
-                raise FmuFailure("not a state of this FMU")
+            decoded = json.loads(bytes(state).decode("utf-8"))
+            if isinstance(decoded, dict) and "v" in decoded:
+                return decoded
+            reason = "not a state of this FMU"
+        except Exception as exc:  # noqa: BLE001 - garbage bytes
+            reason = f"undecodable bytes ({type(exc).__name__})"
+        return {"invalid": True, "reason": reason}
+
+    def _set_fmu_state(self, state: dict[str, Any]) -> None:
+        """Restore a snapshot of :meth:`_get_fmu_state` (copied: the stored one stays intact).
+
+        The state is checked completely before anything changes; an invalid state is logged
+        with status error and leaves the instance as it was (healthy, not latched)."""
+        if not isinstance(state, dict) or state.get("invalid") or "v" not in state:
+            reason = state.get("reason") if isinstance(state, dict) else None
+            self._note_error(f"setting the FMU state refused: {reason or 'not a state of this FMU'}"
+                             "; the instance keeps its state")
+            return
+        backup = self._get_fmu_state()
+        try:
             st = json.loads(json.dumps(state))
+            values = {}
             for name, value in st["v"].items():
                 spec = self.spec_by_name.get(name)
                 if spec is None:
                     raise FmuFailure(f"state names unknown variable {name!r}")
-                self.v[name] = spec.coerce(value)
-            self.phase = st["phase"]
-            self.failed = st["failed"]
-            self.start_time = st["start_time"]
+                values[name] = spec.coerce(value)
+            phase, failed, start = st["phase"], st["failed"], float(st["start_time"])
+            if phase not in ("instantiated", "initialization", "running", "terminated"):
+                raise FmuFailure(f"unknown phase {phase!r}")
+            self.v.update(values)
+            self.phase, self.failed, self.start_time = phase, failed, start
             self._grid_last = (None, None)
             self._restore_model_state(st["model"])
-        except Exception as exc:  # noqa: BLE001
-            self._note_failure(f"setting the FMU state failed: {exc}")
+        except Exception as exc:  # noqa: BLE001 - roll back to the state before the call
+            if backup.get("invalid") is None:
+                self.v.update(backup["v"])
+                self.phase, self.failed = backup["phase"], backup["failed"]
+                self.start_time = backup["start_time"]
+                self._grid_last = (None, None)
+                try:
+                    self._restore_model_state(backup["model"])
+                except Exception:  # noqa: BLE001
+                    pass
+            self._note_error(f"setting the FMU state refused: {exc}; the instance keeps its "
+                             "state")
 
     # ------------------------------------------------------------------ model description
     def to_xml(self, model_options: dict[str, str] | None = None) -> Element:

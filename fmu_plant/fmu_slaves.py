@@ -25,7 +25,13 @@ else:  # pragma: no cover - used when the project is installed
 from .arm import INTEGRATORS, ArmParams, ArmSimulator
 from .reference import SinusoidReference
 
-__all__ = ["Reference", "TwoLinkArm"]
+__all__ = ["Reference", "TwoLinkArm", "MIN_SUBSTEP", "MAX_SUBSTEP", "MAX_SUBSTEPS"]
+
+#: Bounds of the arm's ``substep`` parameter (s) and of the internal steps per doStep: a
+#: smaller substep or a longer communication step would make one doStep practically unbounded.
+MIN_SUBSTEP = 1e-7
+MAX_SUBSTEP = 1.0
+MAX_SUBSTEPS = 100_000
 
 _X_NAMES = ("q[1]", "q[2]", "dq[1]", "dq[2]")
 _X0_NAMES = ("q0[1]", "q0[2]", "dq0[1]", "dq0[2]")
@@ -94,8 +100,8 @@ class TwoLinkArm(FmiAdapter):
             Var("integrator", "String", "parameter", "dp5",
                 description="internal integrator: dp5 (Dormand-Prince 5th order, default) or "
                             "rk4 (classical Runge-Kutta)"),
-            Var("substep", "Real", "parameter", 1e-3, unit="s", min=0.0,
-                description="largest internal step (> 0); 1e-3 suits dp5, DESIGN.md's RK4 "
+            Var("substep", "Real", "parameter", 1e-3, unit="s", min=MIN_SUBSTEP, max=MAX_SUBSTEP,
+                description="largest internal step (1e-7 .. 1 s); 1e-3 suits dp5, DESIGN.md's RK4 "
                             "setting is rk4 with 1e-4"),
         ]
         for name, value, unit in zip(_X0_NAMES, x0, ("rad", "rad", "rad/s", "rad/s")):
@@ -132,8 +138,9 @@ class TwoLinkArm(FmiAdapter):
         for n in _X0_NAMES:
             check_finite(f"parameter {n}", v[n])
         sub = v["substep"]
-        if not (math.isfinite(sub) and sub > 0.0):
-            raise FmuFailure(f"parameter substep = {sub!r} is out of range: must be finite and > 0")
+        if not (math.isfinite(sub) and MIN_SUBSTEP <= sub <= MAX_SUBSTEP):
+            raise FmuFailure(f"parameter substep = {sub!r} is out of range: must be in "
+                             f"[{MIN_SUBSTEP:g}, {MAX_SUBSTEP:g}] s")
         integrator = v["integrator"]
         if integrator not in INTEGRATORS:
             raise FmuFailure(f"parameter integrator = {integrator!r} is out of range: must be "
@@ -153,6 +160,11 @@ class TwoLinkArm(FmiAdapter):
             raise FmuFailure(f"input u[1] = {u1!r} is not finite")
         if not math.isfinite(u2):
             raise FmuFailure(f"input u[2] = {u2!r} is not finite")
+        sub = self.sim.substep
+        n_sub = math.ceil(h / sub - 1e-9)
+        if n_sub > MAX_SUBSTEPS:
+            raise FmuFailure(f"step h = {h!r} with substep = {sub!r} needs "
+                             f"{n_sub} internal steps; at most {MAX_SUBSTEPS} are allowed")
         x = self.sim.advance_values(*self.grid_interval(t, h), (u1, u2))
         for i, n in enumerate(_X_NAMES):
             if not math.isfinite(x[i]):
@@ -227,9 +239,13 @@ class Reference(FmiAdapter):
         r = self.ref.evaluate(t).tolist()
         v = self.v
         p = self.p
-        for j, (base, _, _) in enumerate(_REF_OUT):
-            for i in range(p):
-                v[f"{base}[{i + 1}]"] = r[j * p + i]
+        names = [f"{base}[{i + 1}]" for base, _, _ in _REF_OUT for i in range(p)]
+        for n, x in zip(names, r):  # finite parameters can still overflow (1e308 * 1e308)
+            if not math.isfinite(x):
+                raise FmuFailure(f"output {n} = {x!r} at t = {t!r} is not finite (amplitude "
+                                 "and omega too large)")
+        for n, x in zip(names, r):
+            v[n] = x
 
     def _initial_outputs(self) -> None:
         self.ref = self._make_ref()

@@ -123,15 +123,18 @@ def add_validate_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 def cmd_validate(args: argparse.Namespace) -> int:
     """Handler of ``cosim validate``: exit 1 when any FMU has a problem."""
-    from .validate import format_problems, validate_fmu
+    from .validate import Problem, format_problems, validate_fmu
 
     bad = 0
-    for f in args.fmus:
+    for f in args.fmus:  # every file is checked and reported, whatever the others give
         try:
             problems = validate_fmu(f)
-        except Exception as e:  # pragma: no cover - defensive
-            return _fail(args, e, 2)
-        print(format_problems(f, problems))
+        except Exception as e:  # an unforeseen failure is this file's problem, not the run's
+            if getattr(args, "debug", False):
+                raise
+            msg = (str(e).strip() or type(e).__name__).splitlines()[0]
+            problems = [Problem("cosim", f"{f}: cannot be validated ({msg})")]
+        print(format_problems(f, problems), flush=True)
         bad += bool(problems)
     return 1 if bad else 0
 

@@ -148,20 +148,42 @@ def extract_fmu(path: str | os.PathLike) -> Path:
     return target
 
 
-def load_model_description(unzipdir: str | os.PathLike, label: str = "FMU"):
-    """Read ``modelDescription.xml`` from an extracted FMU after the DOCTYPE/ENTITY check."""
+def load_model_description(unzipdir: str | os.PathLike, label: str = "FMU",
+                           check_names: bool = True):
+    """Read ``modelDescription.xml`` from an extracted FMU after the DOCTYPE/ENTITY check.
+
+    With ``check_names`` (the master), also refuse what must never reach the loader: a
+    ``modelIdentifier`` or slave module that is not a plain name inside the folder
+    (:func:`cosim.engine.validate.check_fmu_names`), a GUID that is not the binary's
+    (:func:`cosim.engine.validate.check_guid`), more than ``MAX_VARIABLES`` variables."""
     from fmpy import read_model_description
+
+    from .validate import MAX_VARIABLES, check_fmu_names, check_guid
 
     md_path = Path(unzipdir) / "modelDescription.xml"
     if not md_path.is_file():
         raise MasterError(f"{label}: no modelDescription.xml")
     try:
         check_xml_file(md_path)
-        return read_model_description(str(md_path))
+        md = read_model_description(str(md_path))
     except UnsafeXMLError as e:
         raise MasterError(f"{label}: {e}") from None
     except Exception as e:
         raise MasterError(f"{label}: invalid modelDescription.xml: {e}") from None
+    if not check_names:
+        return md
+    if len(md.modelVariables) > MAX_VARIABLES:
+        raise MasterError(f"{label}: {len(md.modelVariables)} model variables exceed the "
+                          f"limit of {MAX_VARIABLES}")
+    if md.coSimulation is not None:
+        try:
+            check_fmu_names(unzipdir, md, label)
+        except ArchiveError as e:
+            raise MasterError(str(e)) from None
+        mismatch = check_guid(unzipdir, md, label)
+        if mismatch:
+            raise MasterError(mismatch)
+    return md
 
 
 # --------------------------------------------------------------------------------------------

@@ -8,9 +8,15 @@ request, possibly from an unknown source.  Everything here treats them as hostil
   enforces limits on the entry count, on each entry's and on the total uncompressed size (zip
   bombs).  Sizes are checked against the central directory *and* while decompressing, so a
   forged header cannot smuggle in more data.
-* :func:`check_xml_bytes` / :func:`parse_xml` parse XML without external entities: with
-  ``defusedxml`` when it is installed, otherwise with :mod:`xml.etree.ElementTree` after
-  rejecting any ``<!DOCTYPE`` / ``<!ENTITY`` declaration (no legitimate FMI or SSP file needs one).
+* :func:`check_xml_bytes` / :func:`parse_xml` refuse any DOCTYPE or ENTITY declaration (no
+  legitimate FMI or SSP file needs one).  The decision is taken on the *parsed* document:
+  expat (which detects UTF-8, UTF-16 LE/BE with or without a byte-order mark and the declared
+  encoding itself) runs with handlers that abort at the first DOCTYPE, ENTITY or external
+  entity reference; a document expat cannot decode (UTF-32, EBCDIC, ...) is refused.  As a
+  second line, the raw bytes are searched for the declarations in UTF-8, UTF-16 and UTF-32.
+* :func:`check_plain_name` / :func:`resolve_inside`: names read from an untrusted file (an
+  FMU's ``modelIdentifier``, a slave module name, a source path) must be plain names that stay
+  inside the extracted folder.
 * :func:`check_archive_xml` runs that check over every XML member of an archive before another
   library (fmpy, libcosim) parses it.
 """
@@ -21,9 +27,11 @@ import os
 import re
 import stat
 import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 from xml.etree import ElementTree as ET
+from xml.parsers import expat
 
 __all__ = [
     "ArchiveError",
@@ -37,6 +45,8 @@ __all__ = [
     "parse_xml_file",
     "check_archive_xml",
     "check_xml_file",
+    "check_plain_name",
+    "resolve_inside",
 ]
 
 try:  # pragma: no cover - depends on the environment
@@ -69,13 +79,21 @@ class ArchiveLimits:
     max_entry_size : int
         Largest uncompressed size of one entry, in bytes.
     max_ratio : float
-        Largest compression ratio (uncompressed / compressed) for entries above 1 MiB.
+        Largest compression ratio (uncompressed / compressed) of one entry above
+        ``ratio_floor`` bytes.
+    max_total_ratio : float
+        Largest ratio of the summed uncompressed sizes to the archive's file size, checked
+        once the sum exceeds ``ratio_floor`` bytes (many small entries cannot sum past it).
+    ratio_floor : int
+        Sizes below which ratios are not checked (tiny archives compress well and harm none).
     """
 
     max_entries: int = 20_000
-    max_total_size: int = 2 * 1024**3
-    max_entry_size: int = 1024**3
+    max_total_size: int = 1024**3
+    max_entry_size: int = 512 * 1024**2
     max_ratio: float = 1000.0
+    max_total_ratio: float = 200.0
+    ratio_floor: int = 1024**2
 
 
 DEFAULT_LIMITS = ArchiveLimits()
@@ -134,8 +152,10 @@ def check_archive(
     try:
         with zipfile.ZipFile(name) as zf:
             infos = zf.infolist()
-    except (zipfile.BadZipFile, OSError) as e:
-        raise ArchiveError(f"{name}: not a valid ZIP archive ({e})") from None
+    except (zipfile.BadZipFile, OSError, EOFError, ValueError, NotImplementedError) as e:
+        # UnicodeDecodeError (an entry name that is not valid UTF-8) is a ValueError
+        raise ArchiveError(f"{name}: not a valid ZIP archive ({_reason(e)})") from None
+    archive_size = max(os.path.getsize(name), 1)
     if len(infos) > limits.max_entries:
         raise ArchiveError(
             f"{name}: {len(infos)} entries exceed the limit of {limits.max_entries}"
@@ -158,19 +178,34 @@ def check_archive(
                 f"{name}: entry {info.filename!r} ({info.file_size} bytes) exceeds the "
                 f"per-entry limit of {limits.max_entry_size} bytes"
             )
-        if info.file_size > 1024**2 and info.compress_size > 0:
-            if info.file_size / info.compress_size > limits.max_ratio:
+        if info.file_size > limits.ratio_floor:
+            if info.file_size / max(info.compress_size, 1) > limits.max_ratio:
                 raise ArchiveError(
                     f"{name}: entry {info.filename!r} has a suspicious compression ratio "
-                    f"({info.file_size / info.compress_size:.0f}:1, zip bomb?)"
+                    f"({info.file_size / max(info.compress_size, 1):.0f}:1, zip bomb?)"
                 )
         total += info.file_size
-        if total > limits.max_total_size:
-            raise ArchiveError(
-                f"{name}: total uncompressed size exceeds the limit of "
-                f"{limits.max_total_size} bytes (zip bomb?)"
-            )
+        _check_total(name, total, archive_size, limits)
     return infos
+
+
+def _reason(e: BaseException) -> str:
+    return (str(e) or type(e).__name__).splitlines()[0]
+
+
+def _check_total(name: str, total: int, archive_size: int, limits: ArchiveLimits) -> None:
+    """Refuse a total uncompressed size above the limit or too large for the archive."""
+    if total > limits.max_total_size:
+        raise ArchiveError(
+            f"{name}: total uncompressed size exceeds the limit of "
+            f"{limits.max_total_size} bytes (zip bomb?)"
+        )
+    if total > limits.ratio_floor and total / archive_size > limits.max_total_ratio:
+        raise ArchiveError(
+            f"{name}: total uncompressed size ({total} bytes) is more than "
+            f"{limits.max_total_ratio:g} times the archive's size ({archive_size} bytes; "
+            "zip bomb?)"
+        )
 
 
 def safe_extract(
@@ -202,44 +237,91 @@ def safe_extract(
     name = os.fspath(path)
     root = Path(target).resolve()
     root.mkdir(parents=True, exist_ok=True)
+    archive_size = max(os.path.getsize(name), 1)
     total = 0
     with zipfile.ZipFile(name) as zf:
         for info in infos:
-            rel = _check_name(info.filename, name)
-            dest = (root / Path(*rel.parts)).resolve() if rel.parts else root
-            if dest != root and root not in dest.parents:
-                raise ArchiveError(f"{name}: entry {info.filename!r} escapes the target folder")
-            if info.is_dir():
-                dest.mkdir(parents=True, exist_ok=True)
-                continue
-            dest.parent.mkdir(parents=True, exist_ok=True)
-            if dest.is_symlink():
-                raise ArchiveError(f"{name}: entry {info.filename!r} would overwrite a link")
-            written = 0
-            with zf.open(info) as src, open(dest, "wb") as out:
-                while True:
-                    chunk = src.read(1 << 20)
-                    if not chunk:
-                        break
-                    written += len(chunk)
-                    total += len(chunk)
-                    if written > max(info.file_size, 0) or written > limits.max_entry_size:
-                        raise ArchiveError(
-                            f"{name}: entry {info.filename!r} is larger than declared"
-                        )
-                    if total > limits.max_total_size:
-                        raise ArchiveError(
-                            f"{name}: total uncompressed size exceeds the limit of "
-                            f"{limits.max_total_size} bytes (zip bomb?)"
-                        )
-                    out.write(chunk)
-            mode = 0o755 if rel.parts and rel.parts[0] == "binaries" else 0o644
-            os.chmod(dest, mode)
+            try:
+                total = _extract_entry(zf, info, name, root, total, archive_size, limits)
+            except ArchiveError:
+                raise
+            except (zipfile.BadZipFile, EOFError, ValueError, NotImplementedError,
+                    RuntimeError, OSError, zlib.error) as e:
+                # bad CRC, truncated data, an unsupported method or encryption, a full disk
+                raise ArchiveError(f"{name}: entry {info.filename!r} cannot be extracted "
+                                   f"({_reason(e)})") from None
     return root
 
 
+def _extract_entry(zf: zipfile.ZipFile, info: zipfile.ZipInfo, name: str, root: Path,
+                   total: int, archive_size: int, limits: ArchiveLimits) -> int:
+    """Extract one checked entry below ``root``; the new running total of bytes written."""
+    rel = _check_name(info.filename, name)
+    dest = (root / Path(*rel.parts)).resolve() if rel.parts else root
+    if dest != root and root not in dest.parents:
+        raise ArchiveError(f"{name}: entry {info.filename!r} escapes the target folder")
+    if info.is_dir():
+        dest.mkdir(parents=True, exist_ok=True)
+        return total
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    if dest.is_symlink():
+        raise ArchiveError(f"{name}: entry {info.filename!r} would overwrite a link")
+    written = 0
+    with zf.open(info) as src, open(dest, "wb") as out:
+        while True:
+            chunk = src.read(1 << 20)
+            if not chunk:
+                break
+            written += len(chunk)
+            total += len(chunk)
+            if written > max(info.file_size, 0) or written > limits.max_entry_size:
+                raise ArchiveError(
+                    f"{name}: entry {info.filename!r} is larger than declared"
+                )
+            _check_total(name, total, archive_size, limits)
+            out.write(chunk)
+    if written != info.file_size:
+        raise ArchiveError(f"{name}: entry {info.filename!r} is shorter than declared "
+                           f"({written} of {info.file_size} bytes)")
+    mode = 0o755 if rel.parts and rel.parts[0] == "binaries" else 0o644
+    os.chmod(dest, mode)
+    return total
+
+
+_ENCODINGS = ("utf-8", "utf-16-le", "utf-16-be", "utf-32-le", "utf-32-be")
+_PLAIN = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.+-]{0,199}$")
+_C_IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,199}$")
+
+
+class _Refused(Exception):
+    pass
+
+
+def _refuse(*_args: object) -> None:
+    raise _Refused
+
+
+def _declarations_in_any_encoding(data: bytes) -> bool:
+    """True when ``<!DOCTYPE`` or ``<!ENTITY`` appears in the bytes read in any of UTF-8,
+    UTF-16 LE/BE or UTF-32 LE/BE (at any alignment)."""
+    for enc in _ENCODINGS:
+        width = 1 if enc == "utf-8" else (2 if "16" in enc else 4)
+        for shift in range(width):
+            text = data[shift:].decode(enc, "ignore")
+            if _XML_DECL.search(text.encode("utf-8", "ignore")):
+                return True
+    return False
+
+
 def check_xml_bytes(data: bytes, where: str = "XML document") -> None:
-    """Reject XML that declares a DOCTYPE or entities.
+    """Reject XML that declares a DOCTYPE or entities, or that expat cannot decode.
+
+    The document is parsed with expat (no tree is built) with handlers that abort at a
+    DOCTYPE, an ENTITY declaration, an external entity reference or a skipped (undeclared)
+    entity, so the decision holds in every encoding expat reads (UTF-8, UTF-16 LE/BE with or
+    without a byte-order mark, a declared ISO-8859-1/US-ASCII); an encoding expat refuses
+    (UTF-32, EBCDIC, unknown) refuses the document.  The bytes are also searched for the
+    declarations in UTF-8, UTF-16 and UTF-32, whatever the declared encoding.
 
     Parameters
     ----------
@@ -251,19 +333,70 @@ def check_xml_bytes(data: bytes, where: str = "XML document") -> None:
     Raises
     ------
     UnsafeXMLError
-        A ``<!DOCTYPE`` or ``<!ENTITY`` declaration is present.
+        A ``<!DOCTYPE`` or ``<!ENTITY`` declaration is present, or the document is not well
+        formed in an encoding expat reads.
     """
-    probe = data
-    if data[:2] in (b"\xff\xfe", b"\xfe\xff"):
-        try:
-            probe = data.decode("utf-16").encode("utf-8")
-        except UnicodeDecodeError:
-            raise UnsafeXMLError(f"{where}: undecodable UTF-16 document") from None
-    if _XML_DECL.search(probe):
-        raise UnsafeXMLError(
-            f"{where}: DOCTYPE/ENTITY declarations are not allowed (external or recursive "
-            "entities could read files or exhaust memory)"
-        )
+    refused = UnsafeXMLError(
+        f"{where}: DOCTYPE/ENTITY declarations are not allowed (external or recursive "
+        "entities could read files or exhaust memory)"
+    )
+    if _declarations_in_any_encoding(data):
+        raise refused
+    parser = expat.ParserCreate()
+    parser.StartDoctypeDeclHandler = _refuse
+    parser.EntityDeclHandler = _refuse
+    parser.UnparsedEntityDeclHandler = _refuse
+    parser.ExternalEntityRefHandler = _refuse
+    parser.SkippedEntityHandler = _refuse
+    parser.SetParamEntityParsing(expat.XML_PARAM_ENTITY_PARSING_NEVER)
+    try:
+        parser.Parse(data, True)
+    except _Refused:
+        raise refused from None
+    except expat.ExpatError as e:
+        raise UnsafeXMLError(f"{where}: malformed XML or unsupported encoding ({e})") from None
+    except (LookupError, ValueError) as e:  # an encoding name Python does not know
+        raise UnsafeXMLError(f"{where}: unsupported encoding ({_reason(e)})") from None
+
+
+def check_plain_name(value: object, what: str, c_identifier: bool = False) -> str:
+    """Return ``value`` when it is a plain file or module name, else raise.
+
+    A plain name has no path separator, no ``..``, no drive, no NUL and at most 200
+    characters of ``[A-Za-z0-9_.+-]`` (``c_identifier``: a C identifier, as FMI requires of a
+    ``modelIdentifier``).
+
+    Raises
+    ------
+    ArchiveError
+        Naming ``what`` and the value.
+    """
+    ok = isinstance(value, str) and (_C_IDENT if c_identifier else _PLAIN).match(value) \
+        and value not in (".", "..") and ".." not in value
+    if not ok:
+        kind = "a C identifier" if c_identifier else "a plain name"
+        raise ArchiveError(f"{what} {value!r} is not {kind} (letters, digits, '_'"
+                           + ("" if c_identifier else ", '.', '+', '-'")
+                           + "; at most 200 characters, no path)")
+    return value
+
+
+def resolve_inside(root: str | os.PathLike, rel: str, what: str) -> Path:
+    """``root / rel`` resolved (links followed), refused unless it stays inside ``root``.
+
+    Raises
+    ------
+    ArchiveError
+        ``rel`` is absolute, has a drive, a backslash or a NUL, or resolves outside ``root``.
+    """
+    if not isinstance(rel, str) or not rel or "\x00" in rel or "\\" in rel \
+            or rel.startswith("/") or _DRIVE.match(rel):
+        raise ArchiveError(f"{what} {rel!r}: must be a relative path inside {root}")
+    base = Path(root).resolve()
+    dest = (base / rel).resolve()
+    if dest != base and base not in dest.parents:
+        raise ArchiveError(f"{what} {rel!r}: leaves the folder {base}")
+    return dest
 
 
 def parse_xml(data: bytes, where: str = "XML document") -> ET.Element:
@@ -290,7 +423,7 @@ def parse_xml(data: bytes, where: str = "XML document") -> ET.Element:
     try:
         if _DET is not None:  # pragma: no cover - depends on the environment
             return _DET.fromstring(data, forbid_dtd=True)
-        return ET.fromstring(data)
+        return ET.fromstring(data)  # expat, as in the check: no DTD was found
     except ET.ParseError as e:
         raise UnsafeXMLError(f"{where}: malformed XML ({e})") from None
     except Exception as e:  # defusedxml's own exceptions
