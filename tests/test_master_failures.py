@@ -153,7 +153,7 @@ def test_bad_order_step_and_parameters(fmus):
         m.run(stop_time=1.0, params={"Q.k": 1.0})
     with pytest.raises(MasterError, match="D.x: cannot be set"):
         m.run(stop_time=1.0, params={"D.x": 1.0})
-    with pytest.raises(MasterError, match="not a valid Real"):
+    with pytest.raises(MasterError, match="D.k = .fast.: not a number"):
         m.run(stop_time=1.0, params={"D.k": "fast"})
     with pytest.raises(MasterError, match="whole number of steps"):
         m.run(stop_time=1.05)

@@ -52,6 +52,13 @@ from typing import Any
 
 import numpy as np
 
+from .bounds import (
+    check_positive_int,
+    check_record_size,
+    check_step,
+    check_steps,
+    check_value,
+)
 from .safe_archive import ArchiveError, UnsafeXMLError, check_xml_file, safe_extract
 from .ssp import System, read_system
 
@@ -231,25 +238,17 @@ class _Unit:
             fmi2CallbackAllocateMemoryTYPE,
             fmi2CallbackFreeMemoryTYPE,
             fmi2CallbackFunctions,
-            fmi2CallbackLoggerTYPE,
         )
 
-        log = self.log
-
-        def logger(env, instance, status, category, message):
-            try:
-                label = STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status)
-                cat = category.decode("utf-8", "replace") if category else ""
-                msg = message.decode("utf-8", "replace") if message else ""
-                log.append(f"[{label}] {cat}: {msg}".rstrip())
-            except Exception:  # never let an exception cross the C boundary
-                pass
-
         cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(logger)
+        cb.logger = _shared_logger()
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        self._logger_ref = cb.logger
+        # fmpy's variadic-formatting proxy keeps ONE Python logger per process: every unit
+        # registers the same dispatcher, and its componentEnvironment (a per-unit key the
+        # FMU passes back unchanged) routes each line to this unit's buffer
+        self._env_key = _register_log_sink(self.log)
+        cb.componentEnvironment = ctypes.c_void_p(self._env_key)
         try:
             from fmpy.logging import addLoggerProxy
 
@@ -291,6 +290,38 @@ class _Unit:
         self.slave.component = None
 
 
+_LOG_SINKS: dict[int, deque] = {}
+_LOGGER: list[Any] = []
+
+
+def _register_log_sink(sink: deque) -> int:
+    """A fresh componentEnvironment key (> 0) routing log lines to ``sink``."""
+    key = len(_LOG_SINKS) + 1
+    _LOG_SINKS[key] = sink
+    return key
+
+
+def _shared_logger():
+    """The one FMI logger callback of this process: routes by componentEnvironment."""
+    if not _LOGGER:
+        from fmpy.fmi2 import fmi2CallbackLoggerTYPE
+
+        def logger(env, instance, status, category, message):
+            try:
+                sink = _LOG_SINKS.get(env or 0)
+                if sink is None:
+                    return
+                label = STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status)
+                cat = category.decode("utf-8", "replace") if category else ""
+                msg = message.decode("utf-8", "replace") if message else ""
+                sink.append(f"[{label}] {cat}: {msg}".rstrip())
+            except Exception:  # never let an exception cross the C boundary
+                pass
+
+        _LOGGER.append(fmi2CallbackLoggerTYPE(logger))
+    return _LOGGER[0]
+
+
 def _log_tail(log: Iterable[str], n: int = 10) -> str:
     lines = list(log)[-n:]
     if not lines:
@@ -307,34 +338,11 @@ def _settable(v) -> bool:
 
 
 def _convert(v, value: Any, label: str) -> Any:
-    t = v.type
+    """``value`` for variable ``v`` (see :func:`cosim.engine.bounds.check_value`)."""
     try:
-        if t == "Real":
-            x = float(value)
-            return x
-        if t in ("Integer", "Enumeration"):
-            if isinstance(value, str):
-                f = float(value)
-                if f != int(f):
-                    raise ValueError(value)
-                return int(f)
-            if isinstance(value, float) and value != int(value):
-                raise ValueError(value)
-            return int(value)
-        if t == "Boolean":
-            if isinstance(value, str):
-                s = value.strip().lower()
-                if s in ("true", "1", "yes", "on"):
-                    return True
-                if s in ("false", "0", "no", "off"):
-                    return False
-                raise ValueError(value)
-            return bool(value)
-        if t == "String":
-            return str(value)
-    except (TypeError, ValueError):
-        raise MasterError(f"parameter {label}: {value!r} is not a valid {t} value") from None
-    raise MasterError(f"parameter {label}: type {t} is not supported")
+        return check_value(v, value, f"parameter {label}")
+    except ValueError as e:
+        raise MasterError(str(e)) from None
 
 
 def _feedthrough(unit: _Unit, out_var) -> set[str] | None:
@@ -396,9 +404,10 @@ class Master:
         if not isinstance(system, System):
             system = read_system(system)
         self.system = system
-        if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0):
-            raise MasterError(f"step {step!r}: must be a positive number")
-        self.step = float(step)
+        try:
+            self.step = check_step(step)
+        except ValueError as e:
+            raise MasterError(str(e)) from None
         alg = algorithm.lower().replace("_", "-")
         if alg in ("gs", "gaussseidel"):
             alg = "gauss-seidel"
@@ -417,9 +426,10 @@ class Master:
         for n, m in (multiples or {}).items():
             if n not in self.units:
                 raise MasterError(f"step multiple for unknown component {n!r}")
-            if int(m) != m or m < 1:
-                raise MasterError(f"step multiple of {n}: {m!r} must be a positive integer")
-            self.multiples[n] = int(m)
+            try:
+                self.multiples[n] = check_positive_int(m, f"step multiple of {n}", 10**6)
+            except ValueError as e:
+                raise MasterError(str(e)) from None
         self._check_connections()
         self.loops = self._algebraic_loops()
         if self.loops and alg == "gauss-seidel" and not allow_algebraic_loops:
@@ -614,24 +624,22 @@ class Master:
             The run cannot start (bad parameter, failure before stepping).
         """
         sysm = self.system
-        t0 = float(sysm.start_time if start_time is None else start_time)
+        t0 = sysm.start_time if start_time is None else start_time
         if stop_time is None:
             stop_time = sysm.stop_time
         if stop_time is None:
             raise MasterError("no stop time (give stop_time or a DefaultExperiment)")
         h = self.step
-        span = float(stop_time) - t0
-        n_steps = int(round(span / h))
-        if n_steps < 1 or abs(n_steps * h - span) > 1e-9 * max(1.0, abs(span)):
-            raise MasterError(f"stop time {stop_time}: not a whole number of steps of {h} "
-                              f"from {t0}")
+        try:
+            n_steps = check_steps(t0, stop_time, h)
+            decimate = check_positive_int(decimate, "decimate")
+        except ValueError as e:
+            raise MasterError(str(e)) from None
+        t0, stop_time = float(t0), float(stop_time)
         for n, m in self.multiples.items():
             if n_steps % m:
                 raise MasterError(f"step multiple of {n} ({m}) does not divide the "
                                   f"{n_steps} steps")
-        decimate = int(decimate)
-        if decimate < 1:
-            raise MasterError("decimate must be >= 1")
         values: dict[str, Any] = dict(sysm.parameters)
         values.update(params or {})
         settings: dict[str, list[tuple[Any, Any]]] = {n: [] for n in self.units}
@@ -659,6 +667,10 @@ class Master:
                 rec.append((comp, v))
             stops.append((key, comp, v, float(limit)))
         plan = _Plan(self, rec)
+        try:
+            check_record_size(n_steps // decimate + 1, sum(plan.nbus.values()), decimate)
+        except ValueError as e:
+            raise MasterError(str(e)) from None
 
         t_init = time.perf_counter()
         units = [self.units[n] for n in self.order]
