@@ -1,11 +1,12 @@
-"""The crash-isolating co-simulation child process and its pipe protocol.
+"""The campaign's side of the crash-isolating co-simulation child.
 
-Every dask worker runs its co-simulations in one long-lived child (``python -c "from
-cosim.campaign.child import child_main; child_main()"``) that keeps its ``Master`` objects.
-Messages are pickles framed by an 8-byte little-endian length on the child's stdin/stdout
-(an FMU's prints go to stderr). :class:`Child` is the worker's handle (start, call with a
-deadline, kill); a dead or timed-out child raises :class:`ChildDied`. The child side
-(:func:`child_main`) warms systems up, simulates one run and classifies it into a row.
+Every dask worker runs its co-simulations in a child (``python -c "from
+cosim.campaign.child import child_main; child_main()"``) that keeps its ``Master`` objects;
+the process handle, the pipe protocol and dying with the parent are the engine's
+(:mod:`cosim.engine.isolate`: :class:`Child`, :class:`ChildDied`). The child side
+(:func:`child_main`) warms systems up, simulates one run and classifies it into a row. After
+a failed row the worker replaces its child (:mod:`cosim.campaign.execute`), so an FMU that
+returned fmi2Fatal (and may not be called again in that process) never fails later runs.
 """
 
 from __future__ import annotations
@@ -13,12 +14,8 @@ from __future__ import annotations
 import math
 import os
 import pickle
-import select
-import signal
 import struct
-import subprocess
 import sys
-import tempfile
 import time
 from collections.abc import Mapping
 from pathlib import Path
@@ -26,126 +23,15 @@ from typing import Any
 
 import numpy as np
 
+from ..engine.isolate import THREAD_ENV, Child, ChildDied, die_with_parent, signal_name
+from ..engine.isolate import send_msg as _send
+
 __all__ = ["THREAD_ENV", "Child", "ChildDied", "child_main", "signal_name"]
-
-#: One BLAS/OpenMP thread per co-simulation process (the workers are the parallelism).
-THREAD_ENV = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
-                                "NUMEXPR_NUM_THREADS", "VECLIB_MAXIMUM_THREADS")}
-
-
-class ChildDied(Exception):
-    def __init__(self, code: int | None, tail: str, timeout: bool = False):
-        super().__init__(code)
-        self.code, self.tail, self.timeout = code, tail, timeout
-
-
-def _send(f: Any, obj: Any) -> None:
-    data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
-    f.write(struct.pack("<Q", len(data)) + data)
-    f.flush()
-
-
-def _recv_exact(fd: int, n: int, deadline: float | None) -> bytes | None:
-    buf = bytearray()
-    while len(buf) < n:
-        if deadline is not None:
-            left = deadline - time.monotonic()
-            if left <= 0:
-                raise TimeoutError
-            r, _, _ = select.select([fd], [], [], left)
-            if not r:
-                raise TimeoutError
-        chunk = os.read(fd, n - len(buf))
-        if not chunk:
-            return None
-        buf += chunk
-    return bytes(buf)
-
-
-class Child:
-    """A long-lived co-simulation process (one per dask worker)."""
-
-    def __init__(self, workdir: str):
-        self.workdir = workdir
-        fd, self.errpath = tempfile.mkstemp(prefix="cosim-child-", suffix=".log", dir=workdir)
-        os.close(fd)
-        self.err = open(self.errpath, "ab")  # O_APPEND: truncation between runs is safe
-        env = dict(os.environ)
-        env.update(THREAD_ENV)
-        env["PYTHONUNBUFFERED"] = "1"
-        env["PYTHONFAULTHANDLER"] = "1"
-        self.proc = subprocess.Popen(
-            [sys.executable, "-c", "from cosim.campaign.child import child_main; child_main()"],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self.err, cwd=workdir,
-            env=env)
-
-    def tail(self, n: int = 4000) -> str:
-        try:
-            with open(self.errpath, "rb") as f:
-                f.seek(0, 2)
-                size = f.tell()
-                f.seek(max(0, size - n))
-                return f.read().decode("utf-8", "replace")
-        except OSError:
-            return ""
-
-    def call(self, msg: Any, timeout: float | None) -> Any:
-        try:
-            self.err.truncate(0)
-        except OSError:
-            pass
-        try:
-            _send(self.proc.stdin, msg)
-            deadline = None if timeout is None else time.monotonic() + timeout
-            fd = self.proc.stdout.fileno()
-            head = _recv_exact(fd, 8, deadline)
-            body = None if head is None else _recv_exact(fd, struct.unpack("<Q", head)[0],
-                                                         deadline)
-        except TimeoutError:
-            self.kill()
-            raise ChildDied(None, self.tail(), timeout=True) from None
-        except (BrokenPipeError, OSError):
-            body = None
-        if body is None:
-            code = self.proc.wait()
-            raise ChildDied(code, self.tail())
-        return pickle.loads(body)
-
-    def kill(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.kill()
-        self.proc.wait()
-
-    def close(self) -> None:
-        try:
-            if self.proc.poll() is None:
-                self.proc.stdin.close()
-                try:
-                    self.proc.wait(timeout=5)
-                except subprocess.TimeoutExpired:
-                    self.kill()
-        finally:
-            self.err.close()
-            try:
-                os.unlink(self.errpath)
-            except OSError:
-                pass
-
-
-def signal_name(code: int | None) -> str:
-    """``"signal SIGSEGV"``, ``"exit code 3"`` or ``"unknown"`` for a child's return code."""
-    if code is None:
-        return "unknown"
-    if code < 0:
-        try:
-            return f"signal {signal.Signals(-code).name}"
-        except ValueError:
-            return f"signal {-code}"
-    return f"exit code {code}"
 
 
 def child_main() -> None:
     """Entry point of the co-simulation child: answer run requests on a private pipe."""
+    die_with_parent()
     out = os.fdopen(os.dup(1), "wb")
     os.dup2(2, 1)  # anything an FMU prints goes to stderr, never into the protocol
     sys.stdout = sys.stderr

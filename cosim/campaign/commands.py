@@ -50,7 +50,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     try:
         spec = load_spec(args.spec, fmu_dir=args.fmu_dir)
         if args.check:
-            runs, _, _ = prepare(spec)
+            runs, _, _ = prepare(spec, build=False)  # --check writes nothing
             print(f"{spec.name}: {len(runs)} runs, spec hash {spec.spec_hash[:12]}: ok")
             return 0
         meta = run_campaign(spec, args.out, workers=args.workers, scheduler=args.scheduler,

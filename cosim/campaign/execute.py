@@ -122,6 +122,15 @@ def _child_for(workdir: str) -> Child:
     return child
 
 
+def _retire(child: Child) -> None:
+    """Stop a child whose FMUs may be unusable (killed: a fatal FMU must not be freed)."""
+    try:
+        child.kill()
+        child.close()
+    except Exception:  # pragma: no cover - best effort
+        pass
+
+
 def execute_run(campaign_key: str, system_key: str, run_id: int, params: dict[str, Any],
                 settings: dict[str, Any]) -> dict[str, Any]:
     """The dask task: run one co-simulation in this worker's child process; one row of
@@ -150,6 +159,12 @@ def execute_run(campaign_key: str, system_key: str, run_id: int, params: dict[st
                 err = f"FMU crashed the co-simulation process ({signal_name(e.code)})"
             row = {"status": "failed", "error": err, "log": e.tail, "t_end": math.nan,
                    "steps": 0, "sim_s": math.nan, "metrics": None}
+        else:
+            if row.get("status") == "failed":
+                # a failed run may leave an FMU that returned fmi2Fatal (never to be called
+                # again in that process) or a damaged one: the next run gets a fresh child
+                _CHILD.pop("child", None)
+                _retire(child)
     row["wall_s"] = time.perf_counter() - t0
     row["span"] = (started, time.time())
     row["run_id"] = run_id
@@ -243,6 +258,18 @@ def run_campaign(
         spec = load_spec(spec)
     outp = Path(out)
     runs, systems, files = prepare(spec)
+    outp.mkdir(parents=True, exist_ok=True)
+    with _campaign_lock(outp):
+        return _run_locked(spec, outp, runs, systems, files, workers, scheduler, resume,
+                           quiet, report, client, max_runs, on_row)
+
+
+def _run_locked(spec: CampaignSpec, outp: Path, runs: list[RunSpec],
+                systems: Mapping[str, SystemTemplate], files: Mapping[str, bytes],
+                workers: int | None, scheduler: str | None, resume: bool, quiet: bool,
+                report: bool, client: Any, max_runs: int | None,
+                on_row: Callable[[dict[str, Any]], None] | None) -> dict[str, Any]:
+    """:func:`run_campaign` once the folder's lock is held."""
     cols = table_columns(spec, len(spec.error_vars))
     csv_path = outp / "results.csv"
     meta_path = outp / "campaign.json"
@@ -262,12 +289,15 @@ def run_campaign(
             raise CampaignError(f"cannot resume: the spec's hash changed "
                                 f"({old.get('spec_hash', '?')[:12]} recorded, "
                                 f"{spec.spec_hash[:12]} now); use another --out")
-        if old.get("fmu_hashes") != fmu_hashes and not quiet:
-            print("cosim sweep: warning: the FMUs differ from those of the first part of the "
-                  "campaign", file=sys.stderr)
+        if old.get("fmu_hashes") != fmu_hashes:
+            changed = sorted(k for k in set(fmu_hashes) | set(old.get("fmu_hashes") or {})
+                             if (old.get("fmu_hashes") or {}).get(k) != fmu_hashes.get(k))
+            raise CampaignError(f"cannot resume: the FMUs differ from those of the first part "
+                                f"of the campaign (system(s) {', '.join(changed)}); rows of "
+                                "two FMU versions would mix: use another --out")
         if csv_path.exists():
             for r in read_table(csv_path):
-                if isinstance(r.get("run_id"), int):
+                if isinstance(r.get("run_id"), int) and not _poisoned(r):
                     done[r["run_id"]] = r
     outp.mkdir(parents=True, exist_ok=True)
     meta: dict[str, Any] = {"name": spec.name, "spec_hash": spec.spec_hash,
@@ -279,7 +309,7 @@ def run_campaign(
                                                          *[r.name for r in spec.random]])),
                             "grid": list(spec.grid), "stop_time": spec.stop_time,
                             "ss_start": spec.ss_start, "step": spec.step}
-    meta_path.write_text(json.dumps(meta, indent=2, default=str) + "\n")
+    _write_json(meta_path, meta)
     if not csv_path.exists() or not done:
         write_csv(csv_path, cols, [])
     else:  # rewrite what was read (drops a partial last line) before appending
@@ -342,7 +372,7 @@ def run_campaign(
     table_path = write_binary_table(outp, cols, rows, {k: meta[k] for k in
                                                         ("name", "spec_hash", "runs")})
     meta["table"] = table_path.name
-    meta_path.write_text(json.dumps(meta, indent=2, default=str) + "\n")
+    _write_json(meta_path, meta)
     if report and rows:
         from .report import write_report
 
@@ -352,6 +382,53 @@ def run_campaign(
               f"({', '.join(f'{v} {k}' for k, v in counts.items())}) in {elapsed:.1f} s "
               f"-> {csv_path}", file=sys.stderr)
     return meta
+
+
+#: Errors of rows that another run's fmi2Fatal poisoned (before fresh children per failure):
+#: such rows say nothing about their own run and are run again on --resume.
+_POISON = "cannot be used again in this process"
+
+
+def _poisoned(row: Mapping[str, Any]) -> bool:
+    return row.get("status") == "failed" and _POISON in str(row.get("error", ""))
+
+
+def _write_json(path: Path, obj: Any) -> None:
+    """Write ``path`` atomically (a temporary file in the same folder, then a rename)."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(obj, indent=2, default=str) + "\n")
+    os.replace(tmp, path)
+
+
+class _campaign_lock:
+    """An exclusive ``fcntl`` lock on ``<out>/.campaign.lock`` for the campaign's lifetime:
+    a second campaign (or ``--resume``) in the same folder is refused while one runs. The
+    lock dies with its process (kill -9 included), so a stale lock file never blocks."""
+
+    def __init__(self, outp: Path):
+        self.path = outp / ".campaign.lock"
+        self.fd: int | None = None
+
+    def __enter__(self) -> _campaign_lock:
+        import fcntl
+
+        self.fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(self.fd)
+            self.fd = None
+            raise CampaignError(f"{self.path.parent} is in use by another campaign (lock "
+                                f"{self.path.name} held); wait for it or choose another "
+                                "--out") from None
+        os.ftruncate(self.fd, 0)
+        os.write(self.fd, f"{os.getpid()}\n".encode())
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        if self.fd is not None:
+            os.close(self.fd)
+            self.fd = None
 
 
 def _n_workers(client: Any) -> int | None:

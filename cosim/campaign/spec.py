@@ -180,6 +180,8 @@ def _axis_values(name: str, v: Any) -> list[Any]:
         lo = _num(f"grid {name} start", args[0])
         hi = _num(f"grid {name} stop", args[1])
         n = int(_num(f"grid {name} n", args[2], positive=True, integer=True))
+        if n > MAX_RUNS:
+            raise CampaignError(f"spec: grid axis {name!r}: n = {n} must be in [1, {MAX_RUNS}]")
         if kind == "linspace":
             return [float(x) for x in np.linspace(lo, hi, n)]
         if lo <= 0 or hi <= 0:
@@ -244,6 +246,8 @@ def parse_spec(raw: Mapping[str, Any], base: Path | None = None, source: Path | 
         raise CampaignError("spec: campaign.seed must be >= 0")
     timeout = camp.get("timeout_s")
     timeout = None if timeout is None else _num("campaign.timeout_s", timeout, positive=True)
+    if timeout is not None and timeout > 7 * 86400:
+        raise CampaignError(f"spec: campaign.timeout_s = {timeout!r}: must be in (0, 604800] s")
 
     ssp = sysd.get("ssp")
     paper = bool(sysd.get("paper_loop", ssp is None))
@@ -331,10 +335,42 @@ def parse_spec(raw: Mapping[str, Any], base: Path | None = None, source: Path | 
         spec_hash=hashlib.sha256(canonical(canon).encode()).hexdigest(),
         source=source, raw=dict(raw),
     )
-    n_steps = round(stop / step)
-    if abs(n_steps * step - stop) > 1e-9 * max(1.0, stop):
-        raise CampaignError(f"spec: stop_time {stop} is not a whole number of steps {step}")
+    _check_bounds(spec)
     return spec
+
+
+#: Largest ``samples`` and largest number of runs (grid points x samples) of one campaign.
+MAX_SAMPLES = 100_000
+MAX_RUNS = 1_000_000
+#: Wall-time limit of one run (s) when the spec gives no ``timeout_s``.
+DEFAULT_TIMEOUT_S = 1800.0
+_ALGORITHMS = ("gauss-seidel", "jacobi")
+
+
+def _check_bounds(spec: CampaignSpec) -> None:
+    """What a run would refuse, refused at parse time (naming the field and the range)."""
+    from ..engine.bounds import check_step, check_steps
+
+    try:
+        check_step(spec.step, "campaign.step")
+        check_steps(0.0, spec.stop_time, spec.step)
+    except ValueError as e:
+        raise CampaignError(f"spec: {e}") from None
+    if spec.algorithm not in _ALGORITHMS:
+        raise CampaignError(f"spec: campaign.algorithm = {spec.algorithm!r}: use one of "
+                            f"{', '.join(_ALGORITHMS)}")
+    if spec.samples > MAX_SAMPLES:
+        raise CampaignError(f"spec: campaign.samples = {spec.samples}: must be in "
+                            f"[1, {MAX_SAMPLES}]")
+    points = 1
+    if spec.grid:
+        lens = [len(v) for v in spec.grid.values()]
+        points = min(lens) if spec.grid_mode == "zip" else math.prod(lens)
+    if points * spec.samples > MAX_RUNS:
+        raise CampaignError(f"spec: {points} grid points x {spec.samples} samples = "
+                            f"{points * spec.samples} runs exceed the limit of {MAX_RUNS}")
+    if spec.timeout_s is None:
+        spec.timeout_s = DEFAULT_TIMEOUT_S
 
 
 # ============================================================================================

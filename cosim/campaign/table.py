@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from ..study.metrics import METRIC_KEYS
-from .spec import CampaignSpec, RunSpec
+from .spec import CampaignError, CampaignSpec, RunSpec
 
 __all__ = ["COMBINED", "flatten_row", "format_cell", "read_table", "table_columns",
            "write_binary_table", "write_csv"]
@@ -96,11 +96,26 @@ def _parse_cell(s: str) -> Any:
         return s
 
 
+def _decode_table(p: Path, data: bytes) -> str:
+    """The table's text; NUL bytes or invalid UTF-8 raise naming the file and the line."""
+    nul = data.find(b"\0")
+    if nul >= 0:
+        line = data.count(b"\n", 0, nul) + 1
+        raise CampaignError(f"{p}: line {line} holds a NUL byte: "
+                            "the table is damaged (fix or remove it, or use another --out)")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        line = data.count(b"\n", 0, e.start) + 1
+        raise CampaignError(f"{p}: line {line} is not valid UTF-8 (byte {e.start}): the "
+                            "table is damaged (fix or remove it, or use another --out)") from None
+
+
 def read_table(path: str | os.PathLike) -> list[dict[str, Any]]:
     """Rows of a campaign ``results.csv`` (values typed: int, float, bool, str); a trailing
     partial line (an interrupted write) is dropped."""
     p = Path(path)
-    text = p.read_text(encoding="utf-8")
+    text = _decode_table(p, p.read_bytes())
     if text and not text.endswith("\n"):
         text = text[: text.rfind("\n") + 1]
     rows = []

@@ -10,8 +10,11 @@ from __future__ import annotations
 
 import hashlib
 import math
+import re
+import shutil
 import subprocess
 import sys
+import tempfile
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,19 +32,39 @@ def _find_build_script() -> Path | None:
     return None
 
 
+#: The FMUs ``build_fmus.py`` builds (the only names a campaign may build when missing).
+STANDARD_FMUS = ("IT2AFSTC", "FSTC", "FSMC", "TwoLinkArm", "Reference")
+
+
 def _ensure_fmus(fmu_dir: Path, names: Iterable[str], build: bool = True) -> dict[str, Path]:
+    """Paths of ``names`` in ``fmu_dir``; with ``build``, the missing *standard* FMUs are
+    built (``build_fmus.py --only``, into a temporary folder) and moved in. An FMU already
+    in the folder is never rebuilt nor overwritten; a name that is not a standard FMU and is
+    missing is refused before anything is built; ``build=False`` (``--check``) writes
+    nothing."""
     names = list(dict.fromkeys(names))
     paths = {n: fmu_dir / f"{n}.fmu" for n in names}
     missing = [n for n, p in paths.items() if not p.is_file()]
-    if missing and build:
-        script = _find_build_script()
-        if script is not None:
-            print(f"cosim sweep: building the FMUs into {fmu_dir} ({script.name})",
-                  file=sys.stderr)
-            r = subprocess.run([sys.executable, str(script), "--out", str(fmu_dir)],
+    unknown = [n for n in missing if n not in STANDARD_FMUS]
+    if unknown:
+        have = sorted(p.stem for p in fmu_dir.glob("*.fmu")) if fmu_dir.is_dir() else []
+        raise CampaignError(f"FMU(s) {', '.join(unknown)} not found in {fmu_dir} (have: "
+                            f"{', '.join(have) or 'none'}; build_fmus.py builds "
+                            f"{', '.join(STANDARD_FMUS)})")
+    script = _find_build_script()
+    if missing and build and script is not None:
+        print(f"cosim sweep: building {', '.join(missing)} into {fmu_dir} ({script.name})",
+              file=sys.stderr)
+        with tempfile.TemporaryDirectory(prefix="cosim-build-") as tmp:
+            r = subprocess.run([sys.executable, str(script), "--out", tmp, "--only", *missing],
                                capture_output=True, text=True, cwd=str(script.parent))
             if r.returncode != 0:
                 raise CampaignError(f"building the FMUs failed:\n{r.stderr[-2000:]}")
+            fmu_dir.mkdir(parents=True, exist_ok=True)
+            for n in missing:
+                built = Path(tmp) / f"{n}.fmu"
+                if built.is_file() and not paths[n].exists():
+                    shutil.move(str(built), str(paths[n]))
         missing = [n for n, p in paths.items() if not p.is_file()]
     if missing:
         raise CampaignError(f"FMU(s) {', '.join(missing)} not found in {fmu_dir} "
@@ -137,15 +160,31 @@ _POSITIVE = {"m1": "a mass", "m2": "a mass", "l1": "a link length", "l2": "a lin
              "dq_range": "a universe radius", "s_range": "a universe radius"}
 
 
-def _value_ok(v: Any, value: Any, label: str) -> str | None:
+#: Names (index stripped) whose value must be > 0, and String parameters' allowed values.
+_POSITIVE_BASE = {"lambda": "a sliding-surface slope (eq. 7)"}
+_CHOICES = {"integrator": ("dp5", "rk4")}
+#: Internal steps of one communication step allowed to the arm (step / substep).
+MAX_SUBSTEPS = 100_000
+
+
+def _value_ok(v: Any, value: Any, label: str, step: float | None = None) -> str | None:
     t = v.type
+    base = re.sub(r"\[[^\]]*\]$", "", v.name)
+    if t == "String":
+        allowed = _CHOICES.get(base)
+        if allowed and value not in allowed:
+            return f"{label} = {value!r} is not one of {', '.join(allowed)}"
+        return None
     if t == "Boolean":
         if not isinstance(value, bool):
             return f"{label} = {value!r} is not a Boolean"
         return None
     if t in ("Integer", "Enumeration"):
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or int(value) != value:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+                (isinstance(value, float) and not math.isfinite(value)) or int(value) != value:
             return f"{label} = {value!r} is not an integer"
+        if not -(2**31) <= int(value) <= 2**31 - 1:
+            return f"{label} = {value!r} is out of the 32-bit range [-2147483648, 2147483647]"
     elif t == "Real":
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             return f"{label} = {value!r} is not a number"
@@ -158,9 +197,14 @@ def _value_ok(v: Any, value: Any, label: str) -> str | None:
         return f"{label} = {value!r} is below its modelDescription min {lo!r}"
     if hi is not None and value > hi:
         return f"{label} = {value!r} is above its modelDescription max {hi!r}"
-    base = v.name
-    if base in _POSITIVE and value <= 0:
-        return f"{label} = {value!r} is outside its physical range (> 0: {_POSITIVE[base]})"
+    if v.name in _POSITIVE and value <= 0:
+        return f"{label} = {value!r} is outside its physical range (> 0: {_POSITIVE[v.name]})"
+    if base in _POSITIVE_BASE and value <= 0:
+        return (f"{label} = {value!r} is outside its physical range (> 0: "
+                f"{_POSITIVE_BASE[base]})")
+    if v.name == "substep" and step is not None and step / value > MAX_SUBSTEPS:
+        return (f"{label} = {value!r} is too small for the step {step!r}: step / substep must "
+                f"be <= {MAX_SUBSTEPS} (substep >= {step / MAX_SUBSTEPS:g})")
     return None
 
 
@@ -208,7 +252,7 @@ def validate_runs(spec: CampaignSpec, runs: Sequence[RunSpec],
         varmap = {c: {v.name: v for v in m.modelVariables} for c, m in md.items()}
         for name, value in run.params.items():
             comp, _, vname = name.partition(".")
-            msg = _value_ok(varmap[comp][vname], value, f"parameter {name}")
+            msg = _value_ok(varmap[comp][vname], value, f"parameter {name}", spec.step)
             if msg:
                 raise CampaignError(f"{msg} (run {run.run_id}; rejected before the campaign "
                                     "starts)")

@@ -7,7 +7,7 @@ is given, which re-raises with the traceback.
 
     cosim run SYSTEM.ssp --stop-time T --step H [--param Comp.var=value ...]
               [--algorithm gauss-seidel|jacobi] [--order A,B,C] [--multiple Comp=m ...]
-              [--record Comp.var ...] [--decimate N] [--allow-loops] --out DIR
+              [--record Comp.var ...] [--decimate N] [--allow-loops] [--timeout S] --out DIR
     cosim validate FMU...
     cosim plot RESULT.csv [VARS...] [--out FILE.png]
 """
@@ -70,6 +70,9 @@ def add_run_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--decimate", type=int, default=1, help="record every N-th step")
     p.add_argument("--allow-loops", action="store_true",
                    help="run Gauss-Seidel despite an algebraic loop (broken at the order)")
+    p.add_argument("--timeout", type=float, default=None, metavar="S",
+                   help="wall-time limit of the run in s (default 3600): the run is killed "
+                        "and what it recorded is written, marked partial")
     p.add_argument("--out", required=True, help="output folder (result.csv/.npz/.json)")
     p.add_argument("--name", default="result", help="file stem of the outputs")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -79,32 +82,69 @@ def add_run_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    """Handler of ``cosim run``."""
-    from .master import Master, MasterError
-    from .results import write_run
+    """Handler of ``cosim run``.
+
+    The output folder is checked (and a previous run's files removed) before anything runs;
+    the co-simulation runs in a child process (:func:`cosim.engine.isolate.run_isolated`), so
+    an FMU that crashes, exits or hangs, a timeout, Ctrl-C or SIGTERM still leave the rows
+    recorded so far, written and marked partial (exit 1; 130 when interrupted).
+    """
+    import math
+    import signal
+
+    from .bounds import check_positive_int
+    from .isolate import DEFAULT_TIMEOUT, run_isolated
+    from .master import MasterError
+    from .results import prepare_output, write_run
     from .safe_archive import ArchiveError, UnsafeXMLError
     from .ssp import SSPError, read_system
 
+    def on_term(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, on_term)
     try:
-        params = parse_assignments(args.param)
-        multiples = {k: int(v) for k, v in parse_assignments(args.multiple, "--multiple").items()}
-        system = read_system(args.system)
-        order = [o for o in args.order.split(",") if o.strip()] if args.order else None
-        master = Master(system, step=args.step, algorithm=args.algorithm, order=order,
-                        multiples=multiples, allow_algebraic_loops=args.allow_loops)
-        res = master.run(stop_time=args.stop_time, params=params, record=args.record,
-                         decimate=args.decimate, quiet=args.quiet)
-    except (MasterError, SSPError, ArchiveError, UnsafeXMLError, ValueError, OSError) as e:
-        return _fail(args, e, 2)
-    paths = write_run(res, args.out, args.name,
-                      extra={"system": str(args.system), "params": params})
+        try:
+            timeout = DEFAULT_TIMEOUT if args.timeout is None else float(args.timeout)
+            if not (math.isfinite(timeout) and 0 < timeout <= 7 * 86400):
+                raise ValueError(f"--timeout {args.timeout!r}: must be in (0, 604800] s")
+            params = parse_assignments(args.param)
+            multiples = {k: check_positive_int(v, f"--multiple {k}", 10**6)
+                         for k, v in parse_assignments(args.multiple, "--multiple").items()}
+            check_positive_int(args.decimate, "--decimate")
+            prepare_output(args.out, args.name)
+            read_system(args.system)  # refuse a bad system here, before the child starts
+            order = [o for o in args.order.split(",") if o.strip()] if args.order else None
+            res = run_isolated(
+                args.system,
+                {"step": args.step, "algorithm": args.algorithm, "order": order,
+                 "multiples": multiples, "allow_algebraic_loops": args.allow_loops},
+                {"stop_time": args.stop_time, "params": params, "record": args.record,
+                 "decimate": args.decimate, "quiet": args.quiet},
+                timeout=timeout)
+        except (MasterError, SSPError, ArchiveError, UnsafeXMLError, ValueError,
+                OSError) as e:
+            return _fail(args, e, 2)
+        except KeyboardInterrupt:
+            print("cosim run: interrupted before the run started; nothing written",
+                  file=sys.stderr)
+            return 130
+        try:
+            paths = write_run(res, args.out, args.name,
+                              extra={"system": str(args.system), "params": params})
+        except KeyboardInterrupt:  # a second signal while writing: the renames keep it whole
+            paths = write_run(res, args.out, args.name,
+                              extra={"system": str(args.system), "params": params})
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     if not res.ok:
-        print(f"cosim run: error: {res.error.splitlines()[0]}", file=sys.stderr)
-        for line in res.error.splitlines()[1:]:
+        lines = (res.error or res.status).splitlines()
+        print(f"cosim run: error: {lines[0]}", file=sys.stderr)
+        for line in lines[1:]:
             print(f"  {line}", file=sys.stderr)
-        print(f"cosim run: {len(res.data)} rows recorded before the failure -> {paths['csv']}",
-              file=sys.stderr)
-        return 1
+        print(f"cosim run: {len(res.data)} rows recorded before the end (marked partial) -> "
+              f"{paths['csv']}", file=sys.stderr)
+        return 130 if res.status == "interrupted" else 1
     if not args.quiet:
         print(f"{res.steps} steps in {res.wall_s:.3f} s "
               f"({res.wall_s / max(res.steps, 1) * 1e6:.1f} us/step), order "

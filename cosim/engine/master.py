@@ -588,6 +588,8 @@ class Master:
         quiet: bool = True,
         start_time: float | None = None,
         stop_if: Mapping[str, float] | None = None,
+        sink: Any = None,
+        progress: Any = None,
     ) -> RunResult:
         """Run the system once (instantiate, parametrise, initialise, step, free).
 
@@ -611,6 +613,14 @@ class Master:
             ``"Comp.var"`` (a Real output) -> limit: the run stops after the first step at which
             ``|value| > limit`` (checked every step), with ``status == "stopped"``; the row of
             that step is recorded. Campaigns use it to stop diverging runs.
+        sink : callable, optional
+            Called with each block of newly recorded rows (a structured array, row 0 first)
+            as the run goes on (about every 2000 steps): :mod:`cosim.engine.isolate` streams
+            them to the parent process so a crash loses at most one block.
+        progress : ctypes array of two int64, optional
+            Written at every period: ``[k, i + 1]`` with k the period being computed and i
+            the index (in ``order``) of the component being called, so whoever shares the
+            memory can name the component and time of a crash or a hang.
 
         Returns
         -------
@@ -702,7 +712,12 @@ class Master:
             rec_i[0] = plan.np_bus["Integer"]
             rec_b[0] = plan.np_bus["Boolean"]
             loop = plan.compile(t0, h, decimate, rec_r, rec_i, rec_b,
-                                [(plan.pos[(c, v.name)], lim) for _, c, v, lim in stops])
+                                [(plan.pos[(c, v.name)], lim) for _, c, v, lim in stops],
+                                progress)
+            sent = 0
+            if sink is not None:
+                sink(plan.structured(rec_r[:1], rec_i[:1], rec_b[:1], t0, h, decimate))
+                sent = 1
             init_s = time.perf_counter() - t_init
 
             wall0 = time.perf_counter()
@@ -713,6 +728,10 @@ class Master:
             while k < n_steps:
                 k1 = min(n_steps, k + chunk)
                 code, k_done, row = loop(k, k1, row)
+                if sink is not None and row > sent:
+                    sink(plan.structured(rec_r[sent:row], rec_i[sent:row], rec_b[sent:row],
+                                         t0, h, decimate, sent))
+                    sent = row
                 if code >= 0:
                     fail = (code, k_done)
                     k = k_done
@@ -989,7 +1008,7 @@ class _Plan:
 
     # ---------------------------------------------------------------- code generation
     def compile(self, t0: float, h: float, decimate: int, rec_r, rec_i, rec_b,
-                stops: Sequence[tuple[int, float]] = ()):
+                stops: Sequence[tuple[int, float]] = (), progress: Any = None):
         """Generate the per-period loop as straight-line Python for this system.
 
         The generated function ``loop(k0, k1, row)`` steps periods k0..k1-1 and returns
@@ -1052,6 +1071,13 @@ class _Plan:
             get_blocks[i] = gb
 
         body: list[str] = []
+        if progress is not None:  # where a crash or a hang happens: [k, unit + 1]
+            ns["prog"] = progress
+            body.append("prog[0] = k")
+            for i in range(len(self.units)):
+                for blocks in (set_blocks, step_blocks, get_blocks):
+                    if blocks[i]:
+                        blocks[i].insert(0, f"prog[1] = {i + 1}")
 
         def guarded(i: int, block: list[str]) -> list[str]:
             mult = m.multiples[self.units[i].name]
@@ -1100,7 +1126,8 @@ class _Plan:
         self.source = src
         return scope["_make"](**ns)
 
-    def structured(self, rr, ri, rb, t0: float, h: float, decimate: int) -> np.ndarray:
+    def structured(self, rr, ri, rb, t0: float, h: float, decimate: int,
+                   row0: int = 0) -> np.ndarray:
         n = rr.shape[0]
         dtype = [("time", np.float64)]
         cols = []
@@ -1121,7 +1148,7 @@ class _Plan:
                 dtype.append((key, np.bool_))
                 cols.append((key, rb, j))
         out = np.empty(n, dtype=dtype)
-        out["time"] = t0 + np.arange(n, dtype=np.float64) * decimate * h
+        out["time"] = t0 + np.arange(row0, row0 + n, dtype=np.float64) * decimate * h
         for key, arr, j in cols:
             out[key] = arr[:, j] != 0 if arr is rb else arr[:, j]
         return out

@@ -1,5 +1,12 @@
 """Test FMU that fails on purpose from time ``t_fail`` on: ``mode`` 0 discards the step
-(do_step returns False), 1 makes the output NaN, 2 raises inside do_step (fmi2Fatal)."""
+(do_step returns False), 1 makes the output NaN, 2 raises inside do_step (fmi2Fatal),
+3 aborts the process (SIGABRT), 4 dereferences NULL (SIGSEGV), 5 calls ``os._exit(7)``,
+6 hangs (sleeps for ever)."""
+
+import ctypes
+import os
+import time
+
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Status
@@ -38,6 +45,15 @@ class CosimTestFaulty(Fmi2Slave):
             if self.mode == 1:
                 self.y = float("nan")
                 return True
+            if self.mode == 3:
+                os.abort()
+            if self.mode == 4:
+                ctypes.string_at(0)
+            if self.mode == 5:
+                os._exit(7)
+            if self.mode == 6:
+                while True:
+                    time.sleep(1.0)
             raise RuntimeError("deliberate failure inside do_step")
         self.y = current_time + step_size
         return True
