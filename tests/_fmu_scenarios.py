@@ -412,7 +412,8 @@ def sc_bad(fmu_dir: str) -> None:
     h.init()
     h.fmu.setInteger([h.vr["q[1]"]], [3])
     st = [h.step(0.0)]
-    out["wrong_type"] = {"statuses": st, "messages": [m[2] for m in h.messages]}
+    out["wrong_type"] = {"statuses": st, "messages": [m[2] for m in h.messages],
+                         "log_status": [m[0] for m in h.messages]}
     h.free()
     # logging off: the message still reaches stderr (checked by the test)
     h = Host(fmu_dir, "IT2AFSTC", "quiet", logging=False)
@@ -571,6 +572,90 @@ def sc_const(fmu_dir: str, name: str, n: str, *pairs: str) -> None:
 
 
 SCENARIOS.update(generic=sc_generic, const=sc_const)
+
+
+# ----------------------------------------------------------------------------- hardening
+def sc_harden(fmu_dir: str) -> None:
+    """Bad FMI calls: each gets its status and message, the instance stays healthy."""
+    from fmpy.fmi1 import FMICallException
+
+    out = {}
+
+    def call(f, *a):
+        try:
+            return 0, f(*a)
+        except FMICallException as exc:
+            return exc.status, None
+
+    # getters asked for value references of another type (and unknown ones)
+    h = Host(fmu_dir, "IT2AFSTC", "getter")
+    h.init()
+    h.set_reals(ARM_X + ARM_REF, ctrl_inputs(0))
+    cases = {}
+    for label, fn, vr in (("int_of_real", h.fmu.getInteger, h.vr["u[1]"]),
+                          ("bool_of_real", h.fmu.getBoolean, h.vr["q[1]"]),
+                          ("real_of_int", h.fmu.getReal, h.vr["clipped_count"]),
+                          ("unknown_vr", h.fmu.getReal, 10_000)):
+        n0 = len(h.messages)
+        st, _ = call(fn, [vr])
+        cases[label] = {"status": st, "messages": [m[2] for m in h.messages[n0:]],
+                        "log_status": [m[0] for m in h.messages[n0:]]}
+    steps = [h.step(k * H) for k in range(3)]
+    out["getter"] = {"cases": cases, "steps_after": steps, "u": h.get_reals(U)}
+    h.free()
+    # doStep after fmi2Terminate
+    h = Host(fmu_dir, "Reference", "term")
+    h.init()
+    st0 = h.step(0.0)
+    h.fmu.terminate()
+    n0 = len(h.messages)
+    st1 = h.step(H)
+    out["after_terminate"] = {"before": st0, "after": st1,
+                              "messages": [m[2] for m in h.messages[n0:]],
+                              "log_status": [m[0] for m in h.messages[n0:]]}
+    h.fmu.fmi2FreeInstance(h.fmu.component)
+    # deserializing garbage, then setting that state: refused, the instance unchanged
+    a = Host(fmu_dir, "TwoLinkArm", "garbage")
+    b = Host(fmu_dir, "TwoLinkArm", "twin")
+    a.init()
+    b.init()
+    for host in (a, b):
+        for k in range(3):
+            host.set_reals(U, [1.0, -0.5])
+            host.step(k * H)
+    st_deser, state = call(a.fmu.deSerializeFMUstate, bytes(range(256)) * 3)
+    n0 = len(a.messages)
+    st_set = call(a.fmu.setFMUstate, state)[0] if state is not None else None
+    msgs = [m[2] for m in a.messages[n0:]]
+    for host in (a, b):
+        for k in range(3, 6):
+            host.set_reals(U, [1.0, -0.5])
+            host.step(k * H)
+    out["garbage_state"] = {"deserialize": st_deser, "set": st_set, "messages": msgs,
+                            "log_status": [m[0] for m in a.messages[n0:]],
+                            "q_a": a.get_reals(ARM_X), "q_b": b.get_reals(ARM_X),
+                            "step_after": a.step(6 * H)}
+    a.free()
+    b.free()
+    # a Reference whose finite parameters overflow its outputs
+    h = Host(fmu_dir, "Reference", "huge")
+    h.init({"amplitude[1]": 1e308, "omega[1]": 1e308})
+    out["huge_reference"] = {"statuses": [h.step(0.0), h.step(H)],
+                             "messages": [m[2] for m in h.messages]}
+    h.free()
+    # the arm's substep: too small, and too many internal steps for a long step
+    h = Host(fmu_dir, "TwoLinkArm", "tiny")
+    h.init({"substep": 1e-12})
+    out["tiny_substep"] = {"status": h.step(0.0), "messages": [m[2] for m in h.messages]}
+    h.free()
+    h = Host(fmu_dir, "TwoLinkArm", "many")
+    h.init({"substep": 1e-6})
+    out["many_substeps"] = {"status": h.step(0.0, 1.0), "messages": [m[2] for m in h.messages]}
+    h.free()
+    result(**out)
+
+
+SCENARIOS.update(harden=sc_harden)
 
 
 if __name__ == "__main__":

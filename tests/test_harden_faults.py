@@ -76,9 +76,9 @@ def test_hanging_fmu_is_killed_at_the_timeout_with_its_rows(fmus, tmp_path):
     ssp = _ssp(fmus, tmp_path, 6, t_fail=0.5)
     out = tmp_path / "out"
     r = _cosim("run", ssp, "--step", "1e-4", "--stop-time", "1", "--out", out, "--quiet",
-               "--timeout", "8")
+               "--timeout", "5")
     assert r.returncode == 1, r.stderr
-    assert "time limit of 8 s" in r.stderr and "component F" in r.stderr
+    assert "time limit of 5 s" in r.stderr and "component F" in r.stderr
     meta = json.loads((out / "result.json").read_text())
     assert meta["status"] == "timeout" and meta["partial"] is True and meta["rows"] >= 2001
 
@@ -111,26 +111,24 @@ def test_sigterm_ends_the_child_keeps_rows_and_cleans_up(fmus, tmp_path):
     assert not list(tmp_path.glob("cosim-run-*"))
 
 
-def test_out_naming_a_file_is_refused_before_the_run(fmus, tmp_path):
+def test_out_naming_a_file_is_refused_and_a_reused_folder_never_mixes_runs(fmus, tmp_path):
     ssp = _ssp(fmus, tmp_path, 0, t_fail=10.0)
     f = tmp_path / "taken"
     f.write_text("mine")
     r = _cosim("run", ssp, "--step", "0.1", "--stop-time", "1", "--out", f, "--quiet")
     assert r.returncode == 2 and "not a folder" in r.stderr
     assert f.read_text() == "mine"
-
-
-def test_reused_folder_never_mixes_runs(fmus, tmp_path):
+    # a folder holding a previous run's files: cleared before the next run starts, so a run
+    # that then cannot start (unknown parameter) leaves nothing of the old "ok" run
     out = tmp_path / "out"
-    ok = _ssp(fmus, tmp_path, 0, t_fail=10.0)
-    assert _cosim("run", ok, "--step", "0.1", "--stop-time", "1", "--out", out,
-                  "--quiet").returncode == 0
-    assert json.loads((out / "result.json").read_text())["status"] == "ok"
-    # a second run in the same folder that cannot start leaves no file of the first one
-    r = _cosim("run", ok, "--step", "0.1", "--stop-time", "1", "--out", out, "--quiet",
+    out.mkdir()
+    for suffix in (".csv", ".npz", ".json"):
+        (out / f"result{suffix}").write_text("old run")
+    (out / "mine.txt").write_text("not a result")
+    r = _cosim("run", ssp, "--step", "0.1", "--stop-time", "1", "--out", out, "--quiet",
                "--param", "F.nope=1")
-    assert r.returncode == 2
-    assert not [p.name for p in out.iterdir()]
+    assert r.returncode == 2 and "nope" in r.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["mine.txt"]
 
 
 def test_log_lines_are_attributed_to_the_failing_component(fmus):

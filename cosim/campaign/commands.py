@@ -11,8 +11,7 @@ import argparse
 import sys
 from typing import Any
 
-from .execute import prepare, run_campaign
-from .spec import CampaignError, load_spec
+from .spec import CampaignError
 
 __all__ = ["add_sweep_parser", "cmd_sweep"]
 
@@ -47,6 +46,9 @@ def add_sweep_parser(subparsers: Any) -> argparse.ArgumentParser:
 def cmd_sweep(args: argparse.Namespace) -> int:
     """Handler of ``cosim sweep``: 0 when every run finished (whatever its status), 2 when
     the campaign cannot start."""
+    from .execute import prepare, run_campaign  # dask, scipy: only when sweeping
+    from .spec import load_spec
+
     try:
         spec = load_spec(args.spec, fmu_dir=args.fmu_dir)
         if args.check:
