@@ -7,7 +7,6 @@ import ctypes
 import os
 import time
 
-
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Status
 
