@@ -289,3 +289,38 @@ def test_zlib_error_in_an_entry_is_named(tmp_path):
     z.write_bytes(bytes(data))
     with pytest.raises(ArchiveError, match=r"entry 'b.bin' cannot be extracted"):
         safe_extract(z, tmp_path / "o")
+
+
+# ------------------------------------------------------------------ large model descriptions
+NAMES = ["a", "a.b", "a[1]", "a[1,2].b[3]", "der(x)", "der(a.b,2)", "'q x!'", "'a\\'b'",
+         "_x9", "1a", "a..b", "a[]", "der(x", "a b", "a.", "a[01]", "''", "der(x,)",
+         "a.b[1]c", "q[1]", "gamma_g[1,2]", "'[*]'.x", "x.'y'[2]", "der(der(x))", "a[1][2]"]
+
+
+def test_structured_names_match_fmpys_grammar():
+    from types import SimpleNamespace
+
+    from fmpy.validation import _validate_variable_names
+
+    from cosim.engine.validate import structured_name_problems
+
+    for name in NAMES:
+        md = SimpleNamespace(variableNamingConvention="structured",
+                             modelVariables=[SimpleNamespace(name=name, sourceline=1)])
+        assert bool(structured_name_problems(md)) == bool(_validate_variable_names(md)), name
+
+
+def test_many_variables_validate_in_linear_time_and_are_bounded(fmus, tmp_path, monkeypatch):
+    import cosim.engine.validate as val
+
+    with zipfile.ZipFile(fmus["CDahlquist"]) as z:
+        md = z.read("modelDescription.xml").decode()
+    extra = "".join(f'<ScalarVariable name="p[{k}]" valueReference="{1000 + k}" '
+                    'causality="parameter" variability="fixed"><Real start="1" unit="s"/>'
+                    "</ScalarVariable>" for k in range(5000))
+    md = md.replace("</ModelVariables>", extra + "</ModelVariables>")
+    fmu = rewrite_fmu(fmus["CDahlquist"], tmp_path / "big.fmu",
+                      lambda n, d: md.encode() if n == "modelDescription.xml" else d)
+    assert validate_fmu(fmu) == []
+    monkeypatch.setattr(val, "MAX_VARIABLES", 1000)
+    assert "exceed the limit of 1000" in str(validate_fmu(fmu))

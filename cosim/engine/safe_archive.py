@@ -301,16 +301,27 @@ def _refuse(*_args: object) -> None:
     raise _Refused
 
 
+def _wide_pattern(enc: str) -> re.Pattern[bytes]:
+    """``<!\\s*(DOCTYPE|ENTITY)`` (any case) as a byte regex for the characters in ``enc``."""
+    def char(c: str) -> bytes:
+        alts = {c.lower(), c.upper()}
+        return b"(?:" + b"|".join(re.escape(a.encode(enc)) for a in sorted(alts)) + b")"
+
+    def word(w: str) -> bytes:
+        return b"".join(char(c) for c in w)
+
+    space = b"(?:" + b"|".join(re.escape(c.encode(enc)) for c in " \t\r\n") + b")*"
+    return re.compile(word("<!") + space + b"(?:" + word("DOCTYPE") + b"|" + word("ENTITY")
+                      + b")")
+
+
+_WIDE = tuple(_wide_pattern(e) for e in _ENCODINGS)
+
+
 def _declarations_in_any_encoding(data: bytes) -> bool:
     """True when ``<!DOCTYPE`` or ``<!ENTITY`` appears in the bytes read in any of UTF-8,
-    UTF-16 LE/BE or UTF-32 LE/BE (at any alignment)."""
-    for enc in _ENCODINGS:
-        width = 1 if enc == "utf-8" else (2 if "16" in enc else 4)
-        for shift in range(width):
-            text = data[shift:].decode(enc, "ignore")
-            if _XML_DECL.search(text.encode("utf-8", "ignore")):
-                return True
-    return False
+    UTF-16 LE/BE or UTF-32 LE/BE (at any offset; one byte-regex search per encoding)."""
+    return any(p.search(data) for p in _WIDE)
 
 
 def check_xml_bytes(data: bytes, where: str = "XML document") -> None:

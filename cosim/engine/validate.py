@@ -30,13 +30,65 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .safe_archive import ArchiveError, check_plain_name, resolve_inside
+from .safe_archive import (
+    ArchiveError,
+    UnsafeXMLError,
+    check_plain_name,
+    check_xml_file,
+    resolve_inside,
+)
 
 __all__ = ["Problem", "validate_fmu", "format_problems", "check_fmu_names", "check_guid",
-           "MAX_VARIABLES"]
+           "structured_name_problems", "MAX_VARIABLES"]
 
 #: Largest number of model variables ``cosim validate`` and the master accept.
 MAX_VARIABLES = 1_000_000
+
+# FMI 2.0 structured variable names (section 2.2.9), the grammar fmpy checks with a lark
+# Earley parser (about 10 ms per name: 200,000 variables took over half an hour) as one regex
+_QCHAR = r"[A-Za-z0-9_!#$%&()*+,\-./:;<>=?@\[\]^{}|~ ]"
+_ESCAPE = r"""\\['"?\\abfnrtv]"""
+_BNAME = rf"(?:[A-Za-z_][A-Za-z0-9_]*|'(?:{_QCHAR}|{_ESCAPE})+')"
+_INDICES = r"(?:\[[0-9]+(?:,[0-9]+)*\])"
+_IDENT = rf"{_BNAME}{_INDICES}?(?:\.{_BNAME}{_INDICES}?)*"
+_STRUCTURED = re.compile(rf"(?:{_IDENT}|der\({_IDENT}(?:,[0-9]+)?\))\Z")
+
+
+def structured_name_problems(md: Any) -> list[str]:
+    """fmpy's variable-name check (``_validate_variable_names``) in linear time."""
+    problems = []
+    if getattr(md, "variableNamingConvention", "flat") == "structured":
+        for v in md.modelVariables:
+            if not _STRUCTURED.match(v.name):
+                problems.append(f'"{v.name}" (line {v.sourceline}) is not a legal variable name '
+                                'for naming convention "structured".')
+    else:
+        for v in md.modelVariables:
+            for ch, what in (("\r", "carriage return"), ("\n", "line feed"), ("\t", "tab")):
+                if ch in v.name:
+                    problems.append(f'Variable "{v.name}" (line {v.sourceline}) contains an '
+                                    f"illegal {what} character.")
+    return problems
+
+
+def _fmpy_problems(unzipdir: Path) -> tuple[list[str], Any]:
+    """fmpy's ``validate_fmu`` (schema, uniqueness, ModelStructure, start values,
+    causality/variability, units) with its variable-name check replaced by
+    :func:`structured_name_problems`; also the description when it read (else None).
+    Call only after the DOCTYPE check (:func:`cosim.engine.safe_archive.check_xml_file`)."""
+    from fmpy import read_model_description
+    from fmpy.model_description import ValidationError
+
+    try:
+        md = read_model_description(str(unzipdir), validate=True,
+                                    validate_variable_names=False,
+                                    validate_model_structure=True)
+    except ValidationError as e:
+        return list(e.problems), None
+    except Exception as e:  # fmpy raises on unreadable descriptions
+        return [f"validation failed: {e}"], None
+    return structured_name_problems(md), md
+
 
 _SCRIPT_GUID = re.compile(r"""^\s*fmu_guid\s*=\s*['"]([^'"\n]{1,200})['"]\s*$""", re.M)
 
@@ -65,7 +117,6 @@ def validate_fmu(path: str | os.PathLike) -> list[Problem]:
     list of Problem
     """
     from fmpy import platform
-    from fmpy.validation import validate_fmu as fmpy_validate
 
     from .master import MasterError, extract_fmu, load_model_description
 
@@ -75,10 +126,17 @@ def validate_fmu(path: str | os.PathLike) -> list[Problem]:
     except MasterError as e:
         return [Problem("cosim", str(e))]
     problems: list[Problem] = []
-    try:
-        md = load_model_description(unzipdir, p.name, check_names=False)
-    except MasterError as e:
-        return [Problem("cosim", str(e))]
+    try:  # the DOCTYPE/ENTITY check, before any other parser sees the file
+        check_xml_file(unzipdir / "modelDescription.xml")
+    except (UnsafeXMLError, OSError) as e:
+        return [Problem("cosim", f"{p.name}: {e}")]
+    found, md = _fmpy_problems(unzipdir)  # read once (200,000 variables: seconds)
+    problems += [Problem("fmpy", m.strip()) for m in found]
+    if md is None:
+        try:
+            md = load_model_description(unzipdir, p.name, check_names=False)
+        except MasterError as e:
+            return problems + [Problem("cosim", str(e))]
     if len(md.modelVariables) > MAX_VARIABLES:
         return [Problem("cosim", f"{len(md.modelVariables)} model variables exceed the "
                                  f"limit of {MAX_VARIABLES}")]
@@ -90,10 +148,6 @@ def validate_fmu(path: str | os.PathLike) -> list[Problem]:
         mismatch = check_guid(unzipdir, md, p.name)
         if mismatch:
             problems.append(Problem("cosim", mismatch))
-    try:
-        problems += [Problem("fmpy", m.strip()) for m in fmpy_validate(str(unzipdir))]
-    except Exception as e:  # fmpy raises on unreadable descriptions
-        problems.append(Problem("fmpy", f"validation failed: {e}"))
 
     if not str(md.fmiVersion).startswith("2."):
         problems.append(Problem("cosim", f"FMI version {md.fmiVersion}: the master runs 2.0"))
