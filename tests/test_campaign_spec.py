@@ -120,6 +120,12 @@ def test_bad_parameter_name_fails_before_any_run(fmu_dir, tables, needle):
     ({"fixed": {"Arm.l1": 0.0}}, "Arm.l1"),
     ({"fixed": {"Arm.dm1": 2.5}}, "Arm.dm1"),     # m1 = 2: the mass would turn negative
     ({"fixed": {"Arm.substep": -1e-4}}, "Arm.substep"),
+    ({"fixed": {"Arm.substep": 1e-12}}, "Arm.substep"),        # below the declared 1e-7
+    ({"fixed": {"Arm.substep": 2e-8}}, "Arm.substep"),         # < step / 1e5 internal steps
+    ({"fixed": {"Arm.integrator": "euler"}}, "Arm.integrator"),
+    ({"fixed": {"Controller.lambda[1]": 0.0}}, "Controller.lambda[1]"),
+    ({"grid": {"Controller.lambda[2]": [1.0, -0.0]}}, "Controller.lambda[2]"),
+    ({"fixed": {"Reference.omega[1]": float("inf")}}, "Reference.omega[1]"),
 ])
 def test_draws_outside_the_physical_range_are_rejected(fmu_dir, tables, needle):
     raw = _spec(fmu_dir)
@@ -144,6 +150,16 @@ def test_mass_variation_rule_follows_the_switch(fmu_dir):
     ({"campaign": {"stop_time": 0.5005, "step": 1e-3}}, "whole number of steps"),
     ({"grid": {"controller": []}}, "empty"),
     ({"bogus": {}}, "unknown table"),
+    ({"campaign": {"stop_time": 0.5, "samples": 100_000_000}}, "campaign.samples"),
+    ({"campaign": {"stop_time": 0.5, "step": 1e-300}}, "campaign.step"),
+    ({"campaign": {"stop_time": float("nan")}}, "campaign.stop_time"),
+    ({"campaign": {"stop_time": float("inf")}}, "campaign.stop_time"),
+    ({"campaign": {"stop_time": 1e7, "step": 1e-3}}, "exceed the limit"),  # 1e10 steps
+    ({"campaign": {"stop_time": 0.5, "algorithm": "euler"}}, "campaign.algorithm"),
+    ({"campaign": {"stop_time": 0.5, "timeout_s": 1e9}}, "campaign.timeout_s"),
+    ({"grid": {"x": {"linspace": [0, 1, 1e9]}}}, "grid axis 'x'"),
+    ({"grid": {"x": {"linspace": [0, 1, 2000]}, "y": {"linspace": [0, 1, 2000]}}},
+     "exceed the limit"),
 ])
 def test_spec_errors(fmu_dir, raw_patch, needle):
     raw = _spec(fmu_dir)
@@ -175,3 +191,36 @@ def test_shipped_specs_validate(fmu_dir, name):
     spec = load_spec(SPECS / name, fmu_dir=fmu_dir)
     runs, _, _ = prepare(spec)
     assert len(runs) >= 1
+
+
+def test_default_timeout_bounds_every_run(fmu_dir):
+    from cosim.campaign.spec import DEFAULT_TIMEOUT_S
+
+    assert parse_spec(_spec(fmu_dir)).timeout_s == DEFAULT_TIMEOUT_S
+
+
+def test_missing_controller_never_builds_into_the_fmu_folder(tmp_path, fmu_dir, capsys):
+    user = tmp_path / "mine"
+    user.mkdir()
+    for name in ("TwoLinkArm", "Reference"):
+        (user / f"{name}.fmu").write_bytes((fmu_dir / f"{name}.fmu").read_bytes())
+    (user / "notes.txt").write_text("keep")
+    before = {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in user.iterdir()}
+    ap = argparse.ArgumentParser()
+    add_sweep_parser(ap.add_subparsers(dest="command"))
+    for controller in ("NOPE", "FSTC"):  # unknown, and a standard one missing here
+        spec = tmp_path / f"{controller}.toml"
+        spec.write_text(f'[campaign]\nstop_time = 0.5\n[system]\ncontroller = "{controller}"\n')
+        out = tmp_path / f"out-{controller}"
+        args = ap.parse_args(["sweep", str(spec), "--out", str(out), "--check",
+                              "--fmu-dir", str(user)])
+        assert args.func(args) == 2
+        assert controller in capsys.readouterr().err
+        assert not out.exists()
+    after = {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in user.iterdir()}
+    assert after == before  # --check wrote nothing, the unknown name built nothing
+    from cosim.campaign.values import _ensure_fmus
+
+    with pytest.raises(CampaignError, match="NOPE"):  # not even without --check
+        _ensure_fmus(user, ["NOPE", "TwoLinkArm"], build=True)
+    assert {p.name for p in user.iterdir()} == set(before)

@@ -3,7 +3,8 @@
 Outputs ``y = y0 exp(rate t)`` (the "state"), ``e = 0.1 y`` (the "error") and
 ``u = sin(50 t)`` (the "control"), exact at every communication point.  With ``abort = true``
 ``do_step`` calls ``os.abort()`` once the time reaches ``t_abort`` (SIGABRT: the importing
-process dies, as with a segfaulting FMU).
+process dies, as with a segfaulting FMU); with ``fatal = true`` it raises there instead
+(pythonfmu returns fmi2Fatal: the FMU may not be called again in that process).
 """
 
 import math
@@ -20,6 +21,7 @@ class CampaignTestAbort(Fmi2Slave):
         self.y0 = 1.0
         self.rate = -1.0
         self.abort = False
+        self.fatal = False
         self.t_abort = 0.1
         self.y = self.y0
         self.e = 0.1 * self.y0
@@ -30,8 +32,9 @@ class CampaignTestAbort(Fmi2Slave):
         for name in ("y0", "rate", "t_abort"):
             self.register_variable(Real(name, causality=Fmi2Causality.parameter,
                                         variability=Fmi2Variability.fixed))
-        self.register_variable(Boolean("abort", causality=Fmi2Causality.parameter,
-                                       variability=Fmi2Variability.fixed))
+        for name in ("abort", "fatal"):
+            self.register_variable(Boolean(name, causality=Fmi2Causality.parameter,
+                                           variability=Fmi2Variability.fixed))
 
     def to_xml(self, model_options=None):
         root = super().to_xml(model_options or {})
@@ -47,6 +50,8 @@ class CampaignTestAbort(Fmi2Slave):
     def do_step(self, current_time, step_size):
         if self.abort and current_time >= self.t_abort - 1e-12:
             os.abort()
+        if self.fatal and current_time >= self.t_abort - 1e-12:
+            raise RuntimeError("deliberate fatal error")
         t = current_time + step_size
         self.y = self.y0 * math.exp(self.rate * t)
         self.e = 0.1 * self.y
