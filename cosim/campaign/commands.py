@@ -46,9 +46,22 @@ def add_sweep_parser(subparsers: Any) -> argparse.ArgumentParser:
 def cmd_sweep(args: argparse.Namespace) -> int:
     """Handler of ``cosim sweep``: 0 when every run finished (whatever its status), 2 when
     the campaign cannot start."""
+    import signal
+
     from .execute import prepare, run_campaign  # dask, scipy: only when sweeping
     from .spec import load_spec
 
+    def on_term(signum: int, frame: Any) -> None:  # SIGTERM ends like Ctrl-C: the cluster
+        raise KeyboardInterrupt                    # and the children are shut down
+
+    previous = signal.signal(signal.SIGTERM, on_term)
+    try:
+        return _sweep(args, prepare, run_campaign, load_spec)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _sweep(args: argparse.Namespace, prepare: Any, run_campaign: Any, load_spec: Any) -> int:
     try:
         spec = load_spec(args.spec, fmu_dir=args.fmu_dir)
         if args.check:

@@ -320,8 +320,7 @@ def _partial(result_cls: Any, blocks: list[np.ndarray], start: Mapping[str, Any]
     msg = f"{where}: {what}"
     if lines:
         msg += "\n  last lines on the child's stderr:\n    " + "\n    ".join(lines)
-    empty = start.get("empty")
-    data = _concat(blocks, empty if empty is not None else np.empty(0, [("time", float)]))
+    data = _concat(blocks, np.empty(0, [("time", float)]))
     failure = {"component": comp, "time": t, "function": "fmi2DoStep" if comp else None,
                "status": signal_text or status, "log": lines}
     return result_cls(data=data, status=status, error=msg, steps=max(0, len(data) - 1),
@@ -351,9 +350,8 @@ def run_child_main() -> None:
         master = Master(msg["system"], **msg["master"])
         run = dict(msg["run"])
         t0 = master.system.start_time if run.get("start_time") is None else run["start_time"]
-        empty_rec = None
         send_msg(out, {"type": "start", "order": list(master.order), "t0": float(t0),
-                       "step": master.step, "algorithm": master.algorithm, "empty": empty_rec})
+                       "step": master.step, "algorithm": master.algorithm})
 
         def sink(rows: np.ndarray) -> None:
             send_msg(out, {"type": "rows", "data": rows})
