@@ -161,11 +161,11 @@ def load_model_description(unzipdir: str | os.PathLike, label: str = "FMU",
 
     With ``check_names`` (the master), also refuse what must never reach the loader: a
     ``modelIdentifier`` or slave module that is not a plain name inside the folder
-    (:func:`cosim.engine.validate.check_fmu_names`), a GUID that is not the binary's
-    (:func:`cosim.engine.validate.check_guid`), more than ``MAX_VARIABLES`` variables."""
+    (:func:`cosim.engine.fmu_checks.check_fmu_names`), a GUID that is not the binary's
+    (:func:`cosim.engine.fmu_checks.check_guid`), more than ``MAX_VARIABLES`` variables."""
     from fmpy import read_model_description
 
-    from .validate import MAX_VARIABLES, check_fmu_names, check_guid
+    from .fmu_checks import MAX_VARIABLES, check_fmu_names, check_guid
 
     md_path = Path(unzipdir) / "modelDescription.xml"
     if not md_path.is_file():
