@@ -83,14 +83,15 @@ def test_hanging_fmu_is_killed_at_the_timeout_with_its_rows(fmus, tmp_path):
     assert meta["status"] == "timeout" and meta["partial"] is True and meta["rows"] >= 2001
 
 
-def test_sigterm_ends_the_child_keeps_rows_and_cleans_up(fmus, tmp_path):
+@pytest.mark.parametrize("how", ["SIGTERM", "Ctrl-C"])
+def test_sigterm_ends_the_child_keeps_rows_and_cleans_up(fmus, tmp_path, how):
     ssp = _ssp(fmus, tmp_path, 6, t_fail=0.5)
     out = tmp_path / "out"
     env = dict(os.environ, TMPDIR=str(tmp_path))
     p = subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", str(ssp), "--step", "1e-4",
                           "--stop-time", "1", "--out", str(out), "--quiet"],
                          cwd=str(ROOT), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True, env=env)
+                         text=True, env=env, start_new_session=True)
     deadline = time.monotonic() + 60
     work = None
     while time.monotonic() < deadline:  # wait until the child hangs in F (progress file)
@@ -101,7 +102,10 @@ def test_sigterm_ends_the_child_keeps_rows_and_cleans_up(fmus, tmp_path):
         time.sleep(0.2)
     assert work is not None
     time.sleep(0.5)
-    p.send_signal(signal.SIGTERM)
+    if how == "SIGTERM":
+        p.send_signal(signal.SIGTERM)
+    else:  # a terminal's Ctrl-C: SIGINT to the whole process group, the child included
+        os.killpg(p.pid, signal.SIGINT)
     _, err = p.communicate(timeout=60)
     assert p.returncode == 130, err
     assert "interrupted" in err and "Fatal" not in err
@@ -142,3 +146,36 @@ def test_log_lines_are_attributed_to_the_failing_component(fmus):
     assert any("rejected" in ln for ln in res.failure["log"])
     assert not any("rejected" in ln for ln in res.log["F"])
     assert not any("rejected" in ln for ln in res.log["D"])
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return False
+    return state not in ("Z", "X")
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="uses /proc")
+def test_a_hung_child_dies_with_its_killed_parent(fmus, tmp_path):
+    ssp = _ssp(fmus, tmp_path, 6, t_fail=0.05)
+    code = ("import sys; from cosim.engine.isolate import run_isolated; "
+            f"run_isolated({str(ssp)!r}, {{'step': 1e-3}}, {{'stop_time': 1.0}}, timeout=600)")
+    env = dict(os.environ, TMPDIR=str(tmp_path))
+    parent = subprocess.Popen([sys.executable, "-c", code], cwd=str(ROOT), env=env,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 60
+    child = None
+    while time.monotonic() < deadline and child is None:
+        runs = list(tmp_path.glob("cosim-run-*/progress"))
+        if runs and runs[0].read_bytes()[8:9] == b"\x02":  # hung in F
+            kids = Path(f"/proc/{parent.pid}/task/{parent.pid}/children").read_text().split()
+            child = int(kids[0]) if kids else None
+        time.sleep(0.2)
+    assert child is not None and _alive(child)
+    parent.kill()  # kill -9: no cleanup code runs in the parent
+    parent.wait()
+    deadline = time.monotonic() + 30
+    while _alive(child) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not _alive(child)
