@@ -15,6 +15,7 @@ is given, which re-raises with the traceback.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -216,9 +217,17 @@ def cmd_plot(args: argparse.Namespace) -> int:
             ax.grid(True, lw=0.3)
         axes[-1, 0].set_xlabel("time [s]")
         fig.tight_layout()
+        if out.is_dir():
+            raise ValueError(f"--out {out}: is a folder, expected a .png file name")
         out.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(out, dpi=120)
-        plt.close(fig)
+        tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp.png")
+        try:  # a whole figure or none: written under a temporary name, then renamed
+            fig.savefig(tmp, dpi=120)
+            os.replace(tmp, out)
+        finally:
+            plt.close(fig)
+            if tmp.exists():
+                tmp.unlink()
     except (OSError, ValueError, KeyError) as e:
         return _fail(args, e, 2)
     print(out)
