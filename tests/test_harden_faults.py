@@ -112,7 +112,7 @@ def test_sigterm_ends_the_child_keeps_rows_and_cleans_up(fmus, tmp_path, how):
     meta = json.loads((out / "result.json").read_text())
     assert meta["status"] == "interrupted" and meta["partial"] is True and meta["rows"] >= 2001
     assert not work.exists()
-    assert not list(tmp_path.glob("cosim-run-*"))
+    assert not list(tmp_path.glob("cosim-*"))  # nor the parent's nor the child's FMU folders
 
 
 def test_out_naming_a_file_is_refused_and_a_reused_folder_never_mixes_runs(fmus, tmp_path):

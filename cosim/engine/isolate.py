@@ -25,6 +25,7 @@ import mmap
 import os
 import pickle
 import select
+import shutil
 import signal
 import struct
 import subprocess
@@ -129,7 +130,11 @@ class Child:
         fd, self.errpath = tempfile.mkstemp(prefix="cosim-child-", suffix=".log", dir=workdir)
         os.close(fd)
         self.err = open(self.errpath, "ab")  # O_APPEND: truncation between runs is safe
+        # the child's temporary files (extracted FMUs) live in a folder the parent removes,
+        # so a child killed at a timeout or an interruption leaves nothing behind
+        self.tmpdir = tempfile.mkdtemp(prefix="cosim-child-tmp-", dir=workdir)
         env = dict(os.environ)
+        env["TMPDIR"] = self.tmpdir
         env.update(THREAD_ENV)
         env["PYTHONUNBUFFERED"] = "1"
         env["PYTHONFAULTHANDLER"] = "1"
@@ -210,6 +215,9 @@ class Child:
                 os.unlink(self.errpath)
             except OSError:
                 pass
+            if self.proc.poll() is None:  # pragma: no cover - only after a failed kill
+                self.kill()
+            shutil.rmtree(self.tmpdir, ignore_errors=True)
 
 
 def signal_name(code: int | None) -> str:
@@ -289,11 +297,7 @@ def run_isolated(
     finally:
         child.kill()
         child.close()
-        try:
-            progress_path.unlink()
-            os.rmdir(work)
-        except OSError:
-            pass
+        shutil.rmtree(work, ignore_errors=True)
 
 
 def _concat(blocks: Sequence[np.ndarray], empty: np.ndarray) -> np.ndarray:
