@@ -4,7 +4,11 @@
 * :mod:`cosim.engine.ssp` -- SSP 1.0 systems: read, write, schema check;
 * :mod:`cosim.engine.results` -- result files (CSV, npz) and the sampled-data alignment;
 * :mod:`cosim.engine.safe_archive` -- untrusted archives and XML, checked before use;
+* :mod:`cosim.engine.fmu_checks` -- an FMU's names and GUID, checked before it is loaded;
 * :mod:`cosim.engine.validate` -- FMU validation (fmpy's checks plus the master's);
+* :mod:`cosim.engine.bounds` -- bounds on steps, times, record sizes and parameter values;
+* :mod:`cosim.engine.isolate` -- the crash-isolating child process (rows streamed to the
+  parent, time limit, dies with its parent), used by ``cosim run`` and the campaigns;
 * :mod:`cosim.engine.commands` -- the ``cosim run``, ``validate`` and ``plot`` subcommands.
 
 Imports nothing above it (never :mod:`cosim.study` or :mod:`cosim.campaign`).
