@@ -11,8 +11,7 @@ import argparse
 import sys
 from typing import Any
 
-from .execute import prepare, run_campaign
-from .spec import CampaignError, load_spec
+from .spec import CampaignError
 
 __all__ = ["add_sweep_parser", "cmd_sweep"]
 
@@ -47,10 +46,26 @@ def add_sweep_parser(subparsers: Any) -> argparse.ArgumentParser:
 def cmd_sweep(args: argparse.Namespace) -> int:
     """Handler of ``cosim sweep``: 0 when every run finished (whatever its status), 2 when
     the campaign cannot start."""
+    import signal
+
+    from .execute import prepare, run_campaign  # dask, scipy: only when sweeping
+    from .spec import load_spec
+
+    def on_term(signum: int, frame: Any) -> None:  # SIGTERM ends like Ctrl-C: the cluster
+        raise KeyboardInterrupt                    # and the children are shut down
+
+    previous = signal.signal(signal.SIGTERM, on_term)
+    try:
+        return _sweep(args, prepare, run_campaign, load_spec)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _sweep(args: argparse.Namespace, prepare: Any, run_campaign: Any, load_spec: Any) -> int:
     try:
         spec = load_spec(args.spec, fmu_dir=args.fmu_dir)
         if args.check:
-            runs, _, _ = prepare(spec)
+            runs, _, _ = prepare(spec, build=False)  # --check writes nothing
             print(f"{spec.name}: {len(runs)} runs, spec hash {spec.spec_hash[:12]}: ok")
             return 0
         meta = run_campaign(spec, args.out, workers=args.workers, scheduler=args.scheduler,

@@ -57,6 +57,13 @@ from typing import Any
 
 import numpy as np
 
+from .bounds import (
+    check_positive_int,
+    check_record_size,
+    check_step,
+    check_steps,
+    check_value,
+)
 from .safe_archive import ArchiveError, UnsafeXMLError, check_xml_file, safe_extract
 from .ssp import System, read_system
 
@@ -156,20 +163,42 @@ def extract_fmu(path: str | os.PathLike) -> Path:
     return target
 
 
-def load_model_description(unzipdir: str | os.PathLike, label: str = "FMU"):
-    """Read ``modelDescription.xml`` from an extracted FMU after the DOCTYPE/ENTITY check."""
+def load_model_description(unzipdir: str | os.PathLike, label: str = "FMU",
+                           check_names: bool = True):
+    """Read ``modelDescription.xml`` from an extracted FMU after the DOCTYPE/ENTITY check.
+
+    With ``check_names`` (the master), also refuse what must never reach the loader: a
+    ``modelIdentifier`` or slave module that is not a plain name inside the folder
+    (:func:`cosim.engine.fmu_checks.check_fmu_names`), a GUID that is not the binary's
+    (:func:`cosim.engine.fmu_checks.check_guid`), more than ``MAX_VARIABLES`` variables."""
     from fmpy import read_model_description
+
+    from .fmu_checks import MAX_VARIABLES, check_fmu_names, check_guid
 
     md_path = Path(unzipdir) / "modelDescription.xml"
     if not md_path.is_file():
         raise MasterError(f"{label}: no modelDescription.xml")
     try:
         check_xml_file(md_path)
-        return read_model_description(str(md_path))
+        md = read_model_description(str(md_path))
     except UnsafeXMLError as e:
         raise MasterError(f"{label}: {e}") from None
     except Exception as e:
         raise MasterError(f"{label}: invalid modelDescription.xml: {e}") from None
+    if not check_names:
+        return md
+    if len(md.modelVariables) > MAX_VARIABLES:
+        raise MasterError(f"{label}: {len(md.modelVariables)} model variables exceed the "
+                          f"limit of {MAX_VARIABLES}")
+    if md.coSimulation is not None:
+        try:
+            check_fmu_names(unzipdir, md, label)
+        except ArchiveError as e:
+            raise MasterError(str(e)) from None
+        mismatch = check_guid(unzipdir, md, label)
+        if mismatch:
+            raise MasterError(mismatch)
+    return md
 
 
 # --------------------------------------------------------------------------------------------
@@ -217,25 +246,17 @@ class _Unit:
             fmi2CallbackAllocateMemoryTYPE,
             fmi2CallbackFreeMemoryTYPE,
             fmi2CallbackFunctions,
-            fmi2CallbackLoggerTYPE,
         )
 
-        log = self.log
-
-        def logger(env, instance, status, category, message):
-            try:
-                label = STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status)
-                cat = category.decode("utf-8", "replace") if category else ""
-                msg = message.decode("utf-8", "replace") if message else ""
-                log.append(f"[{label}] {cat}: {msg}".rstrip())
-            except Exception:  # never let an exception cross the C boundary
-                pass
-
         cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(logger)
+        cb.logger = _shared_logger()
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        self._logger_ref = cb.logger
+        # fmpy's variadic-formatting proxy keeps ONE Python logger per process: every unit
+        # registers the same dispatcher, and its componentEnvironment (a per-unit key the
+        # FMU passes back unchanged) routes each line to this unit's buffer
+        self._env_key = _register_log_sink(self.log)
+        cb.componentEnvironment = ctypes.c_void_p(self._env_key)
         try:
             from fmpy.logging import addLoggerProxy
 
@@ -277,6 +298,38 @@ class _Unit:
         self.slave.component = None
 
 
+_LOG_SINKS: dict[int, deque] = {}
+_LOGGER: list[Any] = []
+
+
+def _register_log_sink(sink: deque) -> int:
+    """A fresh componentEnvironment key (> 0) routing log lines to ``sink``."""
+    key = len(_LOG_SINKS) + 1
+    _LOG_SINKS[key] = sink
+    return key
+
+
+def _shared_logger():
+    """The one FMI logger callback of this process: routes by componentEnvironment."""
+    if not _LOGGER:
+        from fmpy.fmi2 import fmi2CallbackLoggerTYPE
+
+        def logger(env, instance, status, category, message):
+            try:
+                sink = _LOG_SINKS.get(env or 0)
+                if sink is None:
+                    return
+                label = STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status)
+                cat = category.decode("utf-8", "replace") if category else ""
+                msg = message.decode("utf-8", "replace") if message else ""
+                sink.append(f"[{label}] {cat}: {msg}".rstrip())
+            except Exception:  # never let an exception cross the C boundary
+                pass
+
+        _LOGGER.append(fmi2CallbackLoggerTYPE(logger))
+    return _LOGGER[0]
+
+
 def _log_tail(log: Iterable[str], n: int = 10) -> str:
     lines = list(log)[-n:]
     if not lines:
@@ -293,34 +346,11 @@ def _settable(v) -> bool:
 
 
 def _convert(v, value: Any, label: str) -> Any:
-    t = v.type
+    """``value`` for variable ``v`` (see :func:`cosim.engine.bounds.check_value`)."""
     try:
-        if t == "Real":
-            x = float(value)
-            return x
-        if t in ("Integer", "Enumeration"):
-            if isinstance(value, str):
-                f = float(value)
-                if f != int(f):
-                    raise ValueError(value)
-                return int(f)
-            if isinstance(value, float) and value != int(value):
-                raise ValueError(value)
-            return int(value)
-        if t == "Boolean":
-            if isinstance(value, str):
-                s = value.strip().lower()
-                if s in ("true", "1", "yes", "on"):
-                    return True
-                if s in ("false", "0", "no", "off"):
-                    return False
-                raise ValueError(value)
-            return bool(value)
-        if t == "String":
-            return str(value)
-    except (TypeError, ValueError):
-        raise MasterError(f"parameter {label}: {value!r} is not a valid {t} value") from None
-    raise MasterError(f"parameter {label}: type {t} is not supported")
+        return check_value(v, value, f"parameter {label}")
+    except ValueError as e:
+        raise MasterError(str(e)) from None
 
 
 def _feedthrough(unit: _Unit, out_var) -> set[str] | None:
@@ -475,9 +505,10 @@ class Master:
         if not isinstance(system, System):
             system = read_system(system)
         self.system = system
-        if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0):
-            raise MasterError(f"step {step!r}: must be a positive number")
-        self.step = float(step)
+        try:
+            self.step = check_step(step)
+        except ValueError as e:
+            raise MasterError(str(e)) from None
         alg = algorithm.lower().replace("_", "-")
         if alg in ("gs", "gaussseidel"):
             alg = "gauss-seidel"
@@ -496,9 +527,10 @@ class Master:
         for n, m in (multiples or {}).items():
             if n not in self.units:
                 raise MasterError(f"step multiple for unknown component {n!r}")
-            if int(m) != m or m < 1:
-                raise MasterError(f"step multiple of {n}: {m!r} must be a positive integer")
-            self.multiples[n] = int(m)
+            try:
+                self.multiples[n] = check_positive_int(m, f"step multiple of {n}", 10**6)
+            except ValueError as e:
+                raise MasterError(str(e)) from None
         self._check_connections()
         self.loops = self._algebraic_loops()
         if self.loops and alg == "gauss-seidel" and not allow_algebraic_loops:
@@ -649,6 +681,8 @@ class Master:
         quiet: bool = True,
         start_time: float | None = None,
         stop_if: Mapping[str, float] | None = None,
+        sink: Any = None,
+        progress: Any = None,
     ) -> RunResult:
         """Run the system once (instantiate, parametrise, initialise, step, free).
 
@@ -672,6 +706,14 @@ class Master:
             ``"Comp.var"`` (a Real output) -> limit: the run stops after the first step at which
             ``|value| > limit`` (checked every step), with ``status == "stopped"``; the row of
             that step is recorded. Campaigns use it to stop diverging runs.
+        sink : callable, optional
+            Called with each block of newly recorded rows (a structured array, row 0 first)
+            as the run goes on (about every 2000 steps): :mod:`cosim.engine.isolate` streams
+            them to the parent process so a crash loses at most one block.
+        progress : ctypes array of two int64, optional
+            Written at every period: ``[k, i + 1]`` with k the period being computed and i
+            the index (in ``order``) of the component being called, so whoever shares the
+            memory can name the component and time of a crash or a hang.
 
         Returns
         -------
@@ -685,24 +727,22 @@ class Master:
             The run cannot start (bad parameter, failure before stepping).
         """
         sysm = self.system
-        t0 = float(sysm.start_time if start_time is None else start_time)
+        t0 = sysm.start_time if start_time is None else start_time
         if stop_time is None:
             stop_time = sysm.stop_time
         if stop_time is None:
             raise MasterError("no stop time (give stop_time or a DefaultExperiment)")
         h = self.step
-        span = float(stop_time) - t0
-        n_steps = int(round(span / h))
-        if n_steps < 1 or abs(n_steps * h - span) > 1e-9 * max(1.0, abs(span)):
-            raise MasterError(f"stop time {stop_time}: not a whole number of steps of {h} "
-                              f"from {t0}")
+        try:
+            n_steps = check_steps(t0, stop_time, h)
+            decimate = check_positive_int(decimate, "decimate")
+        except ValueError as e:
+            raise MasterError(str(e)) from None
+        t0, stop_time = float(t0), float(stop_time)
         for n, m in self.multiples.items():
             if n_steps % m:
                 raise MasterError(f"step multiple of {n} ({m}) does not divide the "
                                   f"{n_steps} steps")
-        decimate = int(decimate)
-        if decimate < 1:
-            raise MasterError("decimate must be >= 1")
         values: dict[str, Any] = dict(sysm.parameters)
         values.update(params or {})
         settings: dict[str, list[tuple[Any, Any]]] = {n: [] for n in self.units}
@@ -730,6 +770,10 @@ class Master:
                 rec.append((comp, v))
             stops.append((key, comp, v, float(limit)))
         plan = _Plan(self, rec)
+        try:
+            check_record_size(n_steps // decimate + 1, sum(plan.nbus.values()), decimate)
+        except ValueError as e:
+            raise MasterError(str(e)) from None
 
         t_init = time.perf_counter()
         units = [self.units[n] for n in self.order]
@@ -761,7 +805,12 @@ class Master:
             rec_i[0] = plan.np_bus["Integer"]
             rec_b[0] = plan.np_bus["Boolean"]
             loop = plan.compile(t0, h, decimate, rec_r, rec_i, rec_b,
-                                [(plan.pos[(c, v.name)], lim) for _, c, v, lim in stops])
+                                [(plan.pos[(c, v.name)], lim) for _, c, v, lim in stops],
+                                progress)
+            sent = 0
+            if sink is not None:
+                sink(plan.structured(rec_r[:1], rec_i[:1], rec_b[:1], t0, h, decimate))
+                sent = 1
             init_s = time.perf_counter() - t_init
 
             wall0 = time.perf_counter()
@@ -772,6 +821,10 @@ class Master:
             while k < n_steps:
                 k1 = min(n_steps, k + chunk)
                 code, k_done, row = loop(k, k1, row)
+                if sink is not None and row > sent:
+                    sink(plan.structured(rec_r[sent:row], rec_i[sent:row], rec_b[sent:row],
+                                         t0, h, decimate, sent))
+                    sent = row
                 if code >= 0:
                     fail = (code, k_done)
                     k = k_done
@@ -1048,7 +1101,7 @@ class _Plan:
 
     # ---------------------------------------------------------------- code generation
     def compile(self, t0: float, h: float, decimate: int, rec_r, rec_i, rec_b,
-                stops: Sequence[tuple[int, float]] = ()):
+                stops: Sequence[tuple[int, float]] = (), progress: Any = None):
         """Generate the per-period loop as straight-line Python for this system.
 
         The generated function ``loop(k0, k1, row)`` steps periods k0..k1-1 and returns
@@ -1111,6 +1164,13 @@ class _Plan:
             get_blocks[i] = gb
 
         body: list[str] = []
+        if progress is not None:  # where a crash or a hang happens: [k, unit + 1]
+            ns["prog"] = progress
+            body.append("prog[0] = k")
+            for i in range(len(self.units)):
+                for blocks in (set_blocks, step_blocks, get_blocks):
+                    if blocks[i]:
+                        blocks[i].insert(0, f"prog[1] = {i + 1}")
 
         def guarded(i: int, block: list[str]) -> list[str]:
             mult = m.multiples[self.units[i].name]
@@ -1159,7 +1219,8 @@ class _Plan:
         self.source = src
         return scope["_make"](**ns)
 
-    def structured(self, rr, ri, rb, t0: float, h: float, decimate: int) -> np.ndarray:
+    def structured(self, rr, ri, rb, t0: float, h: float, decimate: int,
+                   row0: int = 0) -> np.ndarray:
         n = rr.shape[0]
         dtype = [("time", np.float64)]
         cols = []
@@ -1180,7 +1241,7 @@ class _Plan:
                 dtype.append((key, np.bool_))
                 cols.append((key, rb, j))
         out = np.empty(n, dtype=dtype)
-        out["time"] = t0 + np.arange(n, dtype=np.float64) * decimate * h
+        out["time"] = t0 + np.arange(row0, row0 + n, dtype=np.float64) * decimate * h
         for key, arr, j in cols:
             out[key] = arr[:, j] != 0 if arr is rb else arr[:, j]
         return out

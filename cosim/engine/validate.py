@@ -6,6 +6,14 @@ On top, for FMUs this project builds or runs:
 
 * the archive is safe to extract (:mod:`cosim.engine.safe_archive`), modelDescription has no
   DOCTYPE;
+* the names the FMU gives that reach a loader are plain names inside the extracted folder
+  (:func:`check_fmu_names`: ``modelIdentifier`` a C identifier, a pythonfmu FMU's
+  ``resources/slavemodule.txt`` a plain module name with its script present);
+* the model description's GUID is the binary's (:func:`check_guid`): for pythonfmu FMUs the
+  GUID the slave script carries (``fmu_guid = '...'``, this project's builds); for other
+  FMUs the GUID's text must appear in the shared library (FMUs compiled from C keep their
+  instantiation token as a string constant and compare it in ``fmi2Instantiate``, which the
+  master calls with the description's GUID);
 * FMI 2.0 with a co-simulation interface, binary for this platform present;
 * every Real input, output and parameter declares a unit -- a **warning**, not a problem:
   units are optional in FMI and in this project's build (a TOML controller without
@@ -19,10 +27,64 @@ On top, for FMUs this project builds or runs:
 from __future__ import annotations
 
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
-__all__ = ["Problem", "validate_fmu", "format_problems"]
+from .fmu_checks import MAX_VARIABLES, check_fmu_names, check_guid
+from .safe_archive import ArchiveError, UnsafeXMLError, check_xml_file
+
+__all__ = ["Problem", "validate_fmu", "format_problems", "check_fmu_names", "check_guid",
+           "structured_name_problems", "MAX_VARIABLES"]
+
+
+# FMI 2.0 structured variable names (section 2.2.9), the grammar fmpy checks with a lark
+# Earley parser (about 10 ms per name: 200,000 variables took over half an hour) as one regex
+_QCHAR = r"[A-Za-z0-9_!#$%&()*+,\-./:;<>=?@\[\]^{}|~ ]"
+_ESCAPE = r"""\\['"?\\abfnrtv]"""
+_BNAME = rf"(?:[A-Za-z_][A-Za-z0-9_]*|'(?:{_QCHAR}|{_ESCAPE})+')"
+_INDICES = r"(?:\[[0-9]+(?:,[0-9]+)*\])"
+_IDENT = rf"{_BNAME}{_INDICES}?(?:\.{_BNAME}{_INDICES}?)*"
+_STRUCTURED = re.compile(rf"(?:{_IDENT}|der\({_IDENT}(?:,[0-9]+)?\))\Z")
+
+
+def structured_name_problems(md: Any) -> list[str]:
+    """fmpy's variable-name check (``_validate_variable_names``) in linear time."""
+    problems = []
+    if getattr(md, "variableNamingConvention", "flat") == "structured":
+        for v in md.modelVariables:
+            if not _STRUCTURED.match(v.name):
+                problems.append(f'"{v.name}" (line {v.sourceline}) is not a legal variable name '
+                                'for naming convention "structured".')
+    else:
+        for v in md.modelVariables:
+            for ch, what in (("\r", "carriage return"), ("\n", "line feed"), ("\t", "tab")):
+                if ch in v.name:
+                    problems.append(f'Variable "{v.name}" (line {v.sourceline}) contains an '
+                                    f"illegal {what} character.")
+    return problems
+
+
+def _fmpy_problems(unzipdir: Path) -> tuple[list[str], Any]:
+    """fmpy's ``validate_fmu`` (schema, uniqueness, ModelStructure, start values,
+    causality/variability, units) with its variable-name check replaced by
+    :func:`structured_name_problems`; also the description when it read (else None).
+    Call only after the DOCTYPE check (:func:`cosim.engine.safe_archive.check_xml_file`)."""
+    from fmpy import read_model_description
+    from fmpy.model_description import ValidationError
+
+    try:
+        md = read_model_description(str(unzipdir), validate=True,
+                                    validate_variable_names=False,
+                                    validate_model_structure=True)
+    except ValidationError as e:
+        return list(e.problems), None
+    except Exception as e:  # fmpy raises on unreadable descriptions
+        return [f"validation failed: {e}"], None
+    return structured_name_problems(md), md
+
+
 
 
 @dataclass(frozen=True)
@@ -52,7 +114,6 @@ def validate_fmu(path: str | os.PathLike) -> list[Problem]:
     list of Problem
     """
     from fmpy import platform
-    from fmpy.validation import validate_fmu as fmpy_validate
 
     from .master import MasterError, extract_fmu, load_model_description
 
@@ -62,14 +123,28 @@ def validate_fmu(path: str | os.PathLike) -> list[Problem]:
     except MasterError as e:
         return [Problem("cosim", str(e))]
     problems: list[Problem] = []
-    try:
-        md = load_model_description(unzipdir, p.name)
-    except MasterError as e:
-        return [Problem("cosim", str(e))]
-    try:
-        problems += [Problem("fmpy", m.strip()) for m in fmpy_validate(str(unzipdir))]
-    except Exception as e:  # fmpy raises on unreadable descriptions
-        problems.append(Problem("fmpy", f"validation failed: {e}"))
+    try:  # the DOCTYPE/ENTITY check, before any other parser sees the file
+        check_xml_file(unzipdir / "modelDescription.xml")
+    except (UnsafeXMLError, OSError) as e:
+        return [Problem("cosim", f"{p.name}: {e}")]
+    found, md = _fmpy_problems(unzipdir)  # read once (200,000 variables: seconds)
+    problems += [Problem("fmpy", m.strip()) for m in found]
+    if md is None:
+        try:
+            md = load_model_description(unzipdir, p.name, check_names=False)
+        except MasterError as e:
+            return problems + [Problem("cosim", str(e))]
+    if len(md.modelVariables) > MAX_VARIABLES:
+        return [Problem("cosim", f"{len(md.modelVariables)} model variables exceed the "
+                                 f"limit of {MAX_VARIABLES}")]
+    if md.coSimulation is not None:
+        try:
+            check_fmu_names(unzipdir, md, p.name)
+        except ArchiveError as e:
+            return [Problem("cosim", str(e))]
+        mismatch = check_guid(unzipdir, md, p.name)
+        if mismatch:
+            problems.append(Problem("cosim", mismatch))
 
     if not str(md.fmiVersion).startswith("2."):
         problems.append(Problem("cosim", f"FMI version {md.fmiVersion}: the master runs 2.0"))
