@@ -159,6 +159,20 @@ def _make_controller(controller: Any):
     return make_controller(controller)
 
 
+def _make_sensor(sensor: Any):
+    """A fresh :class:`fmu_plant.sensor.Sensor` from SensorParams / Sensor (reset), or None."""
+    if sensor is None:
+        return None
+    from fmu_plant.sensor import Sensor, SensorParams
+
+    if isinstance(sensor, Sensor):
+        sensor.reset()
+        return sensor
+    if isinstance(sensor, SensorParams):
+        return Sensor(sensor)
+    raise TypeError("sensor: expected a SensorParams, a Sensor or None")
+
+
 def run_closed_loop(
     controller_config: Any,
     arm_params: ArmParams | None = None,
@@ -168,6 +182,7 @@ def run_closed_loop(
     x0: tuple[float, float, float, float] = (1.2, 0.4, 0.0, 0.0),
     substep: float | None = None,
     integrator: str = "dp5",
+    sensor: Any = None,
 ) -> Trajectory:
     """Run the sampled-data closed loop in-process and record every period.
 
@@ -195,6 +210,11 @@ def run_closed_loop(
         Largest internal step of the plant (s), > 0 (default: the integrator's).
     integrator : ``"dp5"`` (default) or ``"rk4"``
         The plant's integrator (see :class:`fmu_plant.arm.ArmSimulator`).
+    sensor : SensorParams or Sensor, optional
+        Measurement noise, quantisation and delay between the arm and the controller
+        (:mod:`fmu_plant.sensor`; beyond the paper). The controller then reads the measurement;
+        the recorded ``q``, ``dq`` and ``e = q_ref - q`` stay the *true* ones, so the metrics
+        score the arm's tracking, not the sensor's; ``s`` is the controller's.
 
     Returns
     -------
@@ -216,6 +236,7 @@ def run_closed_loop(
     ctrl = _make_controller(controller_config)
     sim = ArmSimulator(params, x0=x0, substep=substep, integrator=integrator)
     name = str(getattr(getattr(ctrl, "config", None), "name", type(ctrl).__name__))
+    meter = _make_sensor(sensor)
 
     n_rows = n_steps
     fast = hasattr(ctrl, "step_values") and hasattr(ctrl, "output_values")
@@ -232,16 +253,19 @@ def run_closed_loop(
         t = k * hh
         try:
             r = ref.values(t)
+            xm = x if meter is None else meter.measure(x)
             if fast:  # this project's controllers: plain lists, no array round trips
-                u = ctrl.step_values(t, x, r)
+                u = ctrl.step_values(t, xm, r)
                 s, e, gains, sigma = ctrl.output_values()
             else:
-                u = np.asarray(ctrl.step(t, np.array(x), np.array(r)), dtype=float).tolist()
+                u = np.asarray(ctrl.step(t, np.array(xm), np.array(r)), dtype=float).tolist()
                 s = np.asarray(ctrl.s, float).tolist() if has_s else nan2
                 e = (np.asarray(ctrl.e, float).tolist() if has_s
                      else [r[0] - x[0], r[1] - x[1]])
                 gains = np.asarray(ctrl.gains, float).tolist() if has_gains else [nan2, nan2]
                 sigma = float(ctrl.sigma_min) if has_sigma else math.nan
+            if meter is not None:
+                e = [r[0] - x[0], r[1] - x[1]]
             if len(u) != 2 or not (math.isfinite(u[0]) and math.isfinite(u[1])):
                 raise ValueError(f"u: the control is not a finite (2,) vector: {u}")
         except Exception as exc:  # noqa: BLE001 - a failed run is recorded, not raised
@@ -283,5 +307,6 @@ def run_closed_loop(
         wall_s=wall,
         t_end=te,
         meta={"coriolis": params.coriolis, "integrator": integrator, "substep": sim.substep,
-              "x0": list(map(float, x0))},
+              "x0": list(map(float, x0)),
+              **({} if meter is None else {"sensor": meter.params.to_dict()})},
     )

@@ -17,6 +17,7 @@ __all__ = [
     "config_from_dict",
 ]
 
+VELOCITY_SOURCES = ("measured", "levant", "lowpass")
 REACHING_LAWS = ("fuzzy_super_twisting", "super_twisting", "sign")
 FUZZY_KINDS = ("it2", "t1")
 MF_FAMILIES = ("gauss_std", "gauss_mean", "triangular")
@@ -39,7 +40,8 @@ class ControllerConfig:
         eq. 35) or ``"sign"`` (FSMC, eq. 34).
     fuzzy : ``"it2"`` or ``"t1"``: the kind of the F-hat, G-hat (and gain) fuzzy systems.
     lam : sliding-surface slopes lambda_i (eq. 7), > 0.
-    gamma_f, gamma_g, gamma_a, gamma_b : learning rates of eqs 13 and 24, > 0.
+    gamma_f, gamma_g, gamma_a, gamma_b : learning rates of eqs 13 and 24, > 0 (``gamma_a >= 0``:
+        0 switches the integral term ``u_a`` off, beyond the paper).
     alpha, beta : fixed super-twisting gains (FSTC); mu : sign gains (FSMC).
     g_hat0 : the initial G-hat (every rule of g_ij starts at g_hat0[i][j], so G-hat(x) = g_hat0).
     f_inputs, g_inputs : state indices feeding the F-hat and G-hat rule bases (default: the whole
@@ -54,6 +56,20 @@ class ControllerConfig:
     theta_bound : projection of every theta onto ``[-theta_bound, theta_bound]`` (None = off).
     u_max : saturation of each u_j to ``[-u_max, u_max]`` (None = off).
     dead_zone : adaptation stops while ``|s_i| < dead_zone`` (0 = off).
+    phi : boundary layer of z per output (beyond the paper): ``z_i`` integrates
+        ``sat(s_i / phi_i)``; 0 = ``sign(s_i)`` as published (see
+        :func:`~fmu_controller.reaching.z_integrand`).
+    g_floor : projection of the G-hat consequents after each step of eq. 13 (beyond the paper):
+        every rule's square block stays row-diagonally dominant with margin ``g_floor`` and keeps
+        the sign of G-hat(0)'s diagonal, so ``sigma_min(G-hat) >= g_floor / sqrt(p)``; 0 = off
+        (see :mod:`fmu_controller.projection`).
+    velocity : where the controller's ``x'`` comes from (beyond the paper, ``n = 2`` only):
+        ``"measured"`` (as published), ``"levant"`` (Levant's robust exact differentiator of the
+        measured ``x``, Lipschitz constant ``diff_lipschitz``) or ``"lowpass"`` (the measured
+        ``x'`` through a first-order low-pass of time constant ``vel_tau``); see
+        :mod:`fmu_controller.differentiator`.
+    diff_lipschitz : ``L > 0`` of the differentiator, a bound of ``|x''|`` (1/s^2 units of x).
+    vel_tau : time constant (s) of the velocity low-pass, > 0.
     on_invalid : ``"raise"`` (a non-finite measurement raises ValueError) or ``"hold"`` (the step
         returns the last u and leaves the state untouched).
     """
@@ -86,6 +102,11 @@ class ControllerConfig:
     theta_bound: float | None = None
     u_max: float | None = None
     dead_zone: float = 0.0
+    phi: tuple = (0.0, 0.0)
+    g_floor: float = 0.0
+    velocity: str = "measured"
+    diff_lipschitz: float = 50.0
+    vel_tau: float = 0.01
     on_invalid: str = "raise"
 
     def __post_init__(self) -> None:
@@ -211,7 +232,8 @@ def _validate(c: ControllerConfig) -> None:
     matrix("gamma_g", True)
     # the gains of the other reaching laws are not used, so not checked against p
     if c.reaching == "fuzzy_super_twisting":
-        vector("gamma_a", c.p, True)
+        vector("gamma_a", c.p, True, strict=False)
+        vector("phi", c.p, True, strict=False)
         vector("gamma_b", c.p, True)
     elif c.reaching == "super_twisting":
         vector("alpha", c.p, True, strict=False)
@@ -229,6 +251,22 @@ def _validate(c: ControllerConfig) -> None:
         fail("leakage", "a number >= 0")
     if not (math.isfinite(c.dead_zone) and c.dead_zone >= 0):
         fail("dead_zone", "a number >= 0")
+    if c.reaching == "super_twisting":
+        vector("phi", c.p, True, strict=False)
+    if not (isinstance(c.g_floor, int | float) and math.isfinite(c.g_floor) and c.g_floor >= 0):
+        fail("g_floor", "a number >= 0")
+    if c.g_floor > 0 and any(c.g_hat0[i][i] == 0 for i in range(c.p)):
+        raise ValueError(f"g_floor: a projection keeping the sign of G-hat's diagonal needs a "
+                         f"non-zero diagonal of g_hat0, got g_hat0={c.g_hat0!r}")
+    if c.velocity not in VELOCITY_SOURCES:
+        fail("velocity", f"one of {VELOCITY_SOURCES}")
+    if c.velocity != "measured" and c.n != 2:
+        raise ValueError(f"velocity: {c.velocity!r} estimates x' from x and needs n = 2, "
+                         f"got n={c.n}")
+    for fld in ("diff_lipschitz", "vel_tau"):
+        v = getattr(c, fld)
+        if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+            fail(fld, "a number > 0")
     for fld in ("theta_bound", "u_max"):
         v = getattr(c, fld)
         if v is not None and not (math.isfinite(v) and v > 0):

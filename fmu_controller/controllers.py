@@ -17,8 +17,10 @@ import numpy as np
 
 from .bank import BankSystem, FuzzyBank
 from .config import ControllerConfig, config_from_dict, paper_config
+from .differentiator import levant_step, lowpass_step
 from .membership import make_partition
-from .reaching import make_reaching_law
+from .projection import project_g_hat
+from .reaching import make_reaching_law, z_integrand
 
 __all__ = [
     "Controller",
@@ -124,6 +126,11 @@ class Controller:
         self._s_terms = [[(float(w[m, i]), m * p + i) for m in range(n)] for i in range(p)]
         self._delta_terms = [[(float(w[m - 1, i]), m * p + i) for m in range(1, n)]
                              for i in range(p)]
+        # options beyond the paper (all off by default)
+        self._phi = [float(v) for v in c.phi] if c.reaching != "sign" else [0.0] * p
+        self._phi_on = any(v > 0 for v in self._phi)
+        self._g_slice = self.bank.system_slice("G")
+        self._g_diag_sign = [1.0 if c.g_hat0[i][i] > 0 else -1.0 for i in range(p)]
         self.reset()
 
     # --- inspection ----------------------------------------------------------------------------
@@ -161,6 +168,11 @@ class Controller:
         self.steps = 0
         self._z = [0.0] * p
         self._sign_s = [0.0] * p
+        # velocity estimator (velocity != "measured"): z0, z1 (Levant) or the filtered x'
+        # (low-pass, in _vel1), and the last measured x
+        self._vel0 = [0.0] * p
+        self._vel1 = [0.0] * p
+        self._x_prev = [0.0] * p
         self._u = [0.0] * k
         self._s = [0.0] * p
         self._e = [0.0] * p
@@ -170,7 +182,7 @@ class Controller:
                                              compute_uv=False)[-1])
         self.clipped_count = 0
 
-    _LISTS = ("_z", "_sign_s", "_u", "_s", "_e", "_y")
+    _LISTS = ("_z", "_sign_s", "_vel0", "_vel1", "_x_prev", "_u", "_s", "_e", "_y")
 
     def get_state(self) -> dict:
         """Every theta, integrator, pending rate and counter, as JSON-safe plain data."""
@@ -300,11 +312,17 @@ class Controller:
         if dt < 0:
             raise ValueError(f"t: expected t >= {self.t} (the last step), got {t}")
         cfg = self.config
+        if cfg.velocity != "measured":
+            vel0, vel1, x = self._estimate_velocity(dt, x)
 
         # Forward Euler over the elapsed period, into new objects (committed only on success).
         theta = self.theta + dt * self._rate
         if cfg.theta_bound is not None:
             theta = np.clip(theta, -cfg.theta_bound, cfg.theta_bound)
+        if cfg.g_floor > 0:
+            theta[self._g_slice] = project_g_hat(
+                theta[self._g_slice].reshape(p * k, -1), p, k, self._g_diag_sign,
+                cfg.g_floor).ravel()
         z = [zi + dt * si for zi, si in zip(self._z, self._sign_s)]
 
         err = [r - xi for r, xi in zip(ref, x)]  # e^(m)_i = x_d^(m)_i - x^(m)_i, m < n
@@ -338,12 +356,40 @@ class Controller:
             rate -= cfg.leakage * (theta - self.bank.theta0)
 
         self.theta, self._rate, self._z = theta, rate, z
-        self._sign_s = [1.0 if si > 0 else (-1.0 if si < 0 else 0.0) for si in s]
+        if self._phi_on:
+            self._sign_s = z_integrand(s, self._phi)
+        else:
+            self._sign_s = [1.0 if si > 0 else (-1.0 if si < 0 else 0.0) for si in s]
+        if cfg.velocity != "measured":
+            self._vel0, self._vel1, self._x_prev = vel0, vel1, x[:p]
         self.t = float(t)
         self.steps += 1
         self._u, self._s, self._e, self._y = u, s, err[:p], y
         self.sigma_min, self.clipped_count = sigma_min, clipped
         return list(u)
+
+    def _estimate_velocity(self, dt: float, x: list) -> tuple[list, list, list]:
+        """The estimator's new state and ``x`` with its velocity part replaced (n = 2).
+
+        First step: Levant starts at ``z0 = x``, ``z1 = 0``; the low-pass at the measured ``x'``.
+        Later steps advance the estimator over the elapsed ``dt`` (the Euler step of
+        :func:`~fmu_controller.differentiator.levant_step` uses the previous sample, as
+        published; the low-pass uses the current measured ``x'``).
+        """
+        p, cfg = self.p, self.config
+        q, v_meas = x[:p], x[p:2 * p]
+        if cfg.velocity == "levant":
+            if self.t is None:
+                vel0, vel1 = list(q), [0.0] * p
+            else:
+                pairs = [levant_step(a, b, f, cfg.diff_lipschitz, dt)
+                         for a, b, f in zip(self._vel0, self._vel1, self._x_prev)]
+                vel0, vel1 = [a for a, _ in pairs], [b for _, b in pairs]
+        else:  # lowpass
+            vel0 = [0.0] * p
+            vel1 = (list(v_meas) if self.t is None else
+                    [lowpass_step(v, vm, cfg.vel_tau, dt) for v, vm in zip(self._vel1, v_meas)])
+        return vel0, vel1, list(q) + vel1
 
     @staticmethod
     def _first_non_finite(t, x, ref) -> str | None:

@@ -25,7 +25,8 @@ import numpy as np
 from .bank import BankSystem
 from .membership import make_partition
 
-__all__ = ["ReachingLaw", "FuzzySuperTwisting", "SuperTwisting", "SignLaw", "make_reaching_law"]
+__all__ = ["z_integrand", "ReachingLaw", "FuzzySuperTwisting", "SuperTwisting", "SignLaw",
+           "make_reaching_law"]
 
 
 class ReachingLaw:
@@ -63,6 +64,15 @@ _NO_FACTOR: list = []
 
 def _sign(v: float) -> float:
     return 1.0 if v > 0 else (-1.0 if v < 0 else 0.0)
+
+
+def z_integrand(s: list, phi: list) -> list:
+    """What ``z_i`` integrates: ``sign(s_i)`` (``phi_i = 0``, as published) or the boundary
+    layer ``sat(s_i / phi_i) = min(max(s_i / phi_i, -1), 1)`` (``phi_i > 0``, an option beyond
+    the paper). Inside the layer the integral term ``u_a = y_a z`` becomes a PI-like action on
+    ``s`` instead of a triangle wave, so the learned integral gain no longer rings at the limit
+    cycle of ``sign(s)``."""
+    return [_sign(si) if ph == 0 else min(max(si / ph, -1.0), 1.0) for si, ph in zip(s, phi)]
 
 
 class SuperTwisting(ReachingLaw):
