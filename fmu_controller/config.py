@@ -13,6 +13,7 @@ from dataclasses import dataclass
 __all__ = [
     "ControllerConfig",
     "PAPER_RUN_NAMES",
+    "PRESET_NAMES",
     "paper_config",
     "config_from_dict",
 ]
@@ -22,6 +23,8 @@ REACHING_LAWS = ("fuzzy_super_twisting", "super_twisting", "sign")
 FUZZY_KINDS = ("it2", "t1")
 MF_FAMILIES = ("gauss_std", "gauss_mean", "triangular")
 PAPER_RUN_NAMES = ("IT2-AFSTC", "FSTC", "FSMC", "FSTC-high", "FSMC-high")
+#: Presets beyond the paper (issue 13), built on IT2-AFSTC; see :func:`paper_config`.
+PRESET_NAMES = ("IT2-AFSTC-smooth", "IT2-AFSTC-smooth-noise", "IT2-AFSTC-robust-G")
 
 _HALF_PI = math.pi / 2
 
@@ -161,9 +164,41 @@ def paper_config(name: str = "IT2-AFSTC") -> ControllerConfig:
 
     ``name`` is one of ``IT2-AFSTC``, ``FSTC``, ``FSMC``, ``FSTC-high``, ``FSMC-high``.
     Table 1's "gamma(1), gamma(2)" are gamma_f; its second "alpha_1" row is alpha_2 = 3.
+
+    Beyond the paper, ``name`` may also be one of :data:`PRESET_NAMES` (issue 13): IT2-AFSTC with
+    the options of this project, sized by these rules for another plant (``lambda``, the
+    Table 1 rates and the rest of the controller unchanged):
+
+    ``IT2-AFSTC-smooth`` (tracks like IT2-AFSTC, control as smooth as FSTC's)
+        * ``s_radius_i = lambda_min * e_band``: the gain systems resolve the sign of ``s`` at the
+          error band to hold (``e_band = 0.01`` rad here, ``lambda_min = 5``: 0.05). The paper's
+          universe 1 cannot tell the sign of ``s`` at ``|s| ~ 0.05`` and limit-cycles.
+        * ``phi_i = 20 s_radius_i`` (1.0): wider than the steady-state excursion of ``s``, so
+          ``z`` integrates ``s / phi`` (a PI action) rather than a triangle wave of ``sign(s)``.
+        * ``gamma_a`` at 1/4 of Table 1: the integral gain settles instead of growing.
+        * ``velocity = "lowpass"``, ``vel_tau = 1 / (16 lambda_max)`` rounded (0.01 s): the
+          cut-off (16 Hz) is 15x the sliding-surface bandwidth ``lambda_max / 2 pi`` (1 Hz), so
+          the lag is negligible for the loop, and above the 10 Hz of the chattering index, where
+          it removes the sampled noise.
+    ``IT2-AFSTC-smooth-noise`` (for a velocity noise of about 1e-3 rad/s std)
+        * as ``-smooth``, with ``gamma_a = 0`` (no integral term: the integrator only feeds the
+          noise's low frequencies to ``u``) and ``gamma_b`` at 1/4 of Table 1: the learned
+          ``b_i`` settle about 4x lower, and the noise passed to ``u`` scales with
+          ``b_i / s_radius_i``. For a noise of std ``sigma_v``, scale ``gamma_b`` by about
+          ``2.5e-4 / sigma_v`` (capped at 1).
+    ``IT2-AFSTC-robust-G`` (for a poor initial G-hat)
+        * as ``-smooth`` without the low-pass (the measured velocity), with ``gamma_g`` 1000x
+          Table 1's, so G-hat moves from a wrong guess within seconds (eq. 13 unchanged), and
+          the projection ``g_floor = 0.5``: below the smallest ``|G_ii|`` the plant can have
+          (here ``M^-1`` has diagonal entries >= 1 over the masses of section 5.2, >= 0.67 over
+          the widened-uncertainty campaign's), so the
+          floor never excludes the true input gains' scale while ``sigma_min(G-hat) >=
+          g_floor / sqrt(p)`` keeps ``G-hat^-1`` bounded.
     """
     if name == "IT2-AFSTC":
         return ControllerConfig()
+    if name in PRESET_NAMES:
+        return _preset(name)
     if name in ("FSTC", "FSTC-high"):
         high = name.endswith("high")
         return ControllerConfig(
@@ -178,7 +213,22 @@ def paper_config(name: str = "IT2-AFSTC") -> ControllerConfig:
             gamma_f=(220.0, 227.0), gamma_g=((0.005, 0.002), (0.001, 0.003)),
             mu=(5.0, 7.0) if high else (2.5, 2.2),
         )
-    raise ValueError(f"name: expected one of {PAPER_RUN_NAMES}, got {name!r}")
+    raise ValueError(f"name: expected one of {PAPER_RUN_NAMES + PRESET_NAMES}, got {name!r}")
+
+
+def _preset(name: str) -> ControllerConfig:
+    """The presets of :data:`PRESET_NAMES` (sizing rules in :func:`paper_config`)."""
+    base = ControllerConfig()
+    smooth = base.replace(
+        name=name, s_radius=(0.05, 0.05), phi=(1.0, 1.0),
+        gamma_a=tuple(g / 4 for g in base.gamma_a), velocity="lowpass", vel_tau=0.01)
+    if name == "IT2-AFSTC-smooth":
+        return smooth
+    if name == "IT2-AFSTC-smooth-noise":
+        return smooth.replace(gamma_a=(0.0, 0.0), gamma_b=tuple(g / 4 for g in base.gamma_b))
+    return smooth.replace(  # IT2-AFSTC-robust-G
+        velocity="measured", g_floor=0.5,
+        gamma_g=tuple(tuple(1000.0 * g for g in row) for row in base.gamma_g))
 
 
 def _validate(c: ControllerConfig) -> None:
