@@ -1,8 +1,8 @@
-"""The in-process study of the presets beyond the paper (cosim.beyond_paper)."""
+"""The in-process study of the presets beyond the paper (cosim.campaign.beyond)."""
 
 import pytest
 
-from cosim.beyond_paper import compare_to_fstc, evaluate, run_study, widened_draws, write_tables
+from cosim.campaign.beyond import compare_to_fstc, evaluate, run_study, widened_draws, write_tables
 
 
 def row(controller, rms, chat, tv, draw=0, noise=0.0, bounded=True, **kw):

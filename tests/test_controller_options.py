@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from cosim.inprocess import run_closed_loop
+from cosim.study.inprocess import run_closed_loop
 from fmu_controller.controllers import make_controller, paper_config
 from fmu_controller.differentiator import (
     LEVANT_LAMBDA0,

@@ -7,7 +7,7 @@ note; the claims checked here hold on this shorter horizon already).
 import numpy as np
 import pytest
 
-from cosim.inprocess import run_closed_loop
+from cosim.study.inprocess import run_closed_loop
 from fmu_controller.config import PAPER_RUN_NAMES, PRESET_NAMES, config_from_dict, paper_config
 from fmu_plant.arm import ArmParams
 from fmu_plant.sensor import SensorParams

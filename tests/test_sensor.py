@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from cosim.inprocess import run_closed_loop
+from cosim.study.inprocess import run_closed_loop
 from fmu_plant.arm import ArmParams
 from fmu_plant.sensor import Sensor, SensorParams
 

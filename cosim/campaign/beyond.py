@@ -1,7 +1,7 @@
 """Beyond the paper (issue 13): the presets against FSTC and IT2-AFSTC, in-process.
 
 Every run is the paper's loop (printed plant, ``h = 1 ms``) through
-:func:`cosim.inprocess.run_closed_loop`, optionally with a :class:`fmu_plant.sensor.Sensor`
+:func:`cosim.study.inprocess.run_closed_loop`, optionally with a :class:`fmu_plant.sensor.Sensor`
 (Gaussian velocity noise of a given std, seeded per run) and with the initial G-hat of the
 controller scaled. Three studies:
 
@@ -11,11 +11,11 @@ controller scaled. Three studies:
   masses, disturbance scale, initial angles), paired across controllers, at each noise level.
 
 Per run: ``bounded`` (reached ``t_end`` and ``max_e_ss < 1`` rad on both joints), the metrics of
-:func:`cosim.metrics.compute_metrics`, and against FSTC on the same draw, noise level and seed
+:func:`cosim.study.metrics.compute_metrics`, and against FSTC on the same draw, noise level and seed
 (FSTC with the paper's G-hat): ``better5_smoother`` = ``rms_e_ss <= FSTC / 5`` and
 ``chattering_ss <= FSTC`` and ``tv_u_per_s_ss <= FSTC`` on both joints.
 
-``python -m cosim.beyond_paper --out DIR [--study noise gscale widened] [--samples 30]
+``python -m cosim.campaign.beyond --out DIR [--study noise gscale widened] [--samples 30]
 [--t-end 20] [--workers 2]`` writes ``beyond.json``, ``beyond.md`` and, for ``widened``, one
 tracking-vs-chattering figure per noise level.
 """
@@ -60,7 +60,7 @@ def evaluate(job: dict[str, Any]) -> dict[str, Any]:
     from fmu_plant.arm import ArmParams
     from fmu_plant.sensor import SensorParams
 
-    from .inprocess import run_closed_loop
+    from ..study.inprocess import run_closed_loop
 
     cfg = paper_config(job["controller"])
     scale = float(job.get("g_scale", 1.0))
@@ -83,10 +83,10 @@ def evaluate(job: dict[str, Any]) -> dict[str, Any]:
 
 def widened_draws(spec_path: str | Path, samples: int | None = None) -> list[dict[str, Any]]:
     """The arm parameters and initial state of each draw of a paper-loop campaign spec
-    (the ``Arm.*`` parameters of :func:`cosim.campaign.expand_runs`, first controller)."""
+    (the ``Arm.*`` parameters of :func:`cosim.campaign.spec.expand_runs`, first controller)."""
     import dataclasses
 
-    from .campaign import expand_runs, load_spec
+    from .spec import expand_runs, load_spec
 
     spec = load_spec(spec_path)
     if samples is not None:
@@ -302,7 +302,7 @@ def write_tables(results: dict[str, list[dict[str, Any]]], out: str | Path,
 
 def main(argv: list[str] | None = None) -> int:
     """Command line (see the module docstring)."""
-    ap = argparse.ArgumentParser(prog="python -m cosim.beyond_paper", description=__doc__,
+    ap = argparse.ArgumentParser(prog="python -m cosim.campaign.beyond", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", required=True, help="output folder (created)")
     ap.add_argument("--study", nargs="+", choices=("noise", "gscale", "widened"),
