@@ -60,7 +60,7 @@ class ControllerConfig:
     u_max : saturation of each u_j to ``[-u_max, u_max]`` (None = off).
     dead_zone : adaptation stops while ``|s_i| < dead_zone`` (0 = off).
     phi : boundary layer of z per output (beyond the paper): ``z_i`` integrates
-        ``sat(s_i / phi_i)``; 0 = ``sign(s_i)`` as published (see
+        ``sat(s_i / phi_i)``; 0 = ``sign(s_i)`` as published; None = 0 for every output (see
         :func:`~fmu_controller.reaching.z_integrand`).
     g_floor : projection of the G-hat consequents after each step of eq. 13 (beyond the paper):
         every rule's square block stays row-diagonally dominant with margin ``g_floor`` and keeps
@@ -105,7 +105,7 @@ class ControllerConfig:
     theta_bound: float | None = None
     u_max: float | None = None
     dead_zone: float = 0.0
-    phi: tuple = (0.0, 0.0)
+    phi: tuple | None = None
     g_floor: float = 0.0
     velocity: str = "measured"
     diff_lipschitz: float = 50.0
@@ -118,6 +118,11 @@ class ControllerConfig:
     @property
     def f_input_indices(self) -> tuple:
         return tuple(range(self.n * self.p)) if self.f_inputs is None else tuple(self.f_inputs)
+
+    @property
+    def phi_values(self) -> tuple:
+        """``phi`` with None read as 0 for every output."""
+        return (0.0,) * self.p if self.phi is None else tuple(float(v) for v in self.phi)
 
     @property
     def g_input_indices(self) -> tuple:
@@ -283,7 +288,8 @@ def _validate(c: ControllerConfig) -> None:
     # the gains of the other reaching laws are not used, so not checked against p
     if c.reaching == "fuzzy_super_twisting":
         vector("gamma_a", c.p, True, strict=False)
-        vector("phi", c.p, True, strict=False)
+        if c.phi is not None:
+            vector("phi", c.p, True, strict=False)
         vector("gamma_b", c.p, True)
     elif c.reaching == "super_twisting":
         vector("alpha", c.p, True, strict=False)
@@ -301,7 +307,7 @@ def _validate(c: ControllerConfig) -> None:
         fail("leakage", "a number >= 0")
     if not (math.isfinite(c.dead_zone) and c.dead_zone >= 0):
         fail("dead_zone", "a number >= 0")
-    if c.reaching == "super_twisting":
+    if c.reaching == "super_twisting" and c.phi is not None:
         vector("phi", c.p, True, strict=False)
     if not (isinstance(c.g_floor, int | float) and math.isfinite(c.g_floor) and c.g_floor >= 0):
         fail("g_floor", "a number >= 0")

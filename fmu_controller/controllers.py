@@ -127,7 +127,7 @@ class Controller:
         self._delta_terms = [[(float(w[m - 1, i]), m * p + i) for m in range(1, n)]
                              for i in range(p)]
         # options beyond the paper (all off by default)
-        self._phi = [float(v) for v in c.phi] if c.reaching != "sign" else [0.0] * p
+        self._phi = list(c.phi_values) if c.reaching != "sign" else [0.0] * p
         self._phi_on = any(v > 0 for v in self._phi)
         self._g_slice = self.bank.system_slice("G")
         self._g_diag_sign = [1.0 if c.g_hat0[i][i] > 0 else -1.0 for i in range(p)]

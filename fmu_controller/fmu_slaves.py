@@ -1,4 +1,5 @@
-"""FMI 2.0 co-simulation slaves of the controllers: IT2AFSTC, FSTC, FSMC and a generic one.
+"""FMI 2.0 co-simulation slaves of the controllers: IT2AFSTC, FSTC, FSMC, the presets beyond
+the paper (IT2AFSTCsmooth, IT2AFSTCsmoothnoise, IT2AFSTCrobustG) and a generic one.
 
 Thin adapters over :mod:`fmu_controller.controllers` (all FMI concerns live in
 :mod:`fmu_export.pythonfmu_adapter`). The control period is the host's communication step: in
@@ -10,8 +11,10 @@ set at ``t_k`` and publishes ``u_k``, which the plant holds over ``[t_k, t_k + h
 Parameters (fixed: they configure the controller built at exitInitializationMode):
 ``lambda[i]`` (eq. 7), ``gamma_f[i]``, ``gamma_g[i,j]`` (eq. 13), ``gamma_a[i]``, ``gamma_b[i]``
 (eqs 21, 24; IT2AFSTC), ``alpha[i]``, ``beta[i]`` (eq. 35; FSTC), ``mu[i]`` (eq. 34; FSMC),
-``G_hat0[i,j]`` (initial G-hat) and the universe radii (``q_range``, ``dq_range``, ``s_range`` for
-the arm; ``state_range[i]``, ``s_range[i]`` for generic controllers).
+``G_hat0[i,j]`` (initial G-hat), the options beyond the paper (``phi[i]``, ``g_floor``,
+``velocity``, ``vel_tau``, ``diff_lipschitz``; off in the paper's FMUs) and the universe radii
+(``q_range``, ``dq_range``, ``s_range`` for the arm; ``state_range[i]``, ``s_range[i]`` for
+generic controllers).
 """
 
 from __future__ import annotations
@@ -42,6 +45,9 @@ __all__ = [
     "FSMC",
     "FSTC",
     "IT2AFSTC",
+    "IT2AFSTCrobustG",
+    "IT2AFSTCsmooth",
+    "IT2AFSTCsmoothnoise",
     "ControllerSlave",
     "GenericController",
     "Interface",
@@ -86,6 +92,62 @@ _REACHING_PARAMS = {
                        ("beta", "beta", "proportional super-twisting gain beta_i (eq. 35)")),
     "sign": (("mu", "mu", "switching gain mu_i (eq. 34)"),),
 }
+
+
+def _option_variables(cfg, iface: Interface) -> list[Var]:
+    """FMU parameters of the options beyond the paper (issue 13); their defaults are the
+    configuration's (off for the paper's FMUs, so those run as published)."""
+    p = cfg.p
+    out: list[Var] = []
+    s_unit = iface.state_units[(cfg.n - 1) * p] if p else None
+    if cfg.reaching != "sign":
+        for i in range(p):
+            out.append(Var(f"phi[{i + 1}]", "Real", "parameter", cfg.phi_values[i],
+                           unit=s_unit, min=0.0,
+                           description=f"boundary layer of z_{i + 1}: z integrates "
+                                       f"sat(s/phi); 0 = sign(s) as published (beyond the "
+                                       "paper), >= 0"))
+    out.append(Var("g_floor", "Real", "parameter", float(cfg.g_floor), unit="1", min=0.0,
+                   description="G-hat projection: every rule's block row-diagonally dominant "
+                               "with this margin, diagonal signs of G_hat0 kept, so sigma_min >= "
+                               "g_floor/sqrt(p); 0 = off (beyond the paper), >= 0"))
+    out.append(Var("velocity", "String", "parameter", cfg.velocity,
+                   description="source of the velocity the controller uses: measured (as "
+                               "published), lowpass (vel_tau) or levant (differentiator of the "
+                               "measured position, diff_lipschitz); beyond the paper"))
+    out.append(Var("vel_tau", "Real", "parameter", float(cfg.vel_tau), unit="s", min=0.0,
+                   description="time constant of the velocity low-pass (> 0)"))
+    out.append(Var("diff_lipschitz", "Real", "parameter", float(cfg.diff_lipschitz),
+                   min=0.0, description="Lipschitz constant L of Levant's differentiator, a "
+                                        "bound of |x''| (> 0)"))
+    return out
+
+
+def _option_changes(cfg, v: dict[str, Any]) -> dict[str, Any]:
+    """The option fields of a ControllerConfig from the FMU parameters (FmuFailure on bad
+    values, naming the parameter and its range)."""
+    from .config import VELOCITY_SOURCES
+
+    def real(name: str, positive: bool) -> float:
+        x = v[name]
+        if not (isinstance(x, int | float) and math.isfinite(x)
+                and (x > 0.0 if positive else x >= 0.0)):
+            raise FmuFailure(f"parameter {name} = {x!r} is out of range: must be finite and "
+                             f"{'> 0' if positive else '>= 0'}")
+        return float(x)
+
+    changes: dict[str, Any] = {}
+    if cfg.reaching != "sign":
+        changes["phi"] = tuple(real(f"phi[{i + 1}]", False) for i in range(cfg.p))
+    changes["g_floor"] = real("g_floor", False)
+    vel = v["velocity"]
+    if vel not in VELOCITY_SOURCES:
+        raise FmuFailure(f"parameter velocity = {vel!r} is out of range: must be one of "
+                         f"{list(VELOCITY_SOURCES)}")
+    changes["velocity"] = vel
+    changes["vel_tau"] = real("vel_tau", True)
+    changes["diff_lipschitz"] = real("diff_lipschitz", True)
+    return changes
 
 
 def _controllers():
@@ -242,6 +304,7 @@ class ControllerSlave(FmiAdapter):
                 out.append(Var(f"{pname}[{i + 1}]", "Real", "parameter",
                                float(getattr(cfg, attr)[i]), unit="1", min=0.0,
                                description=desc + ", >= 0"))
+        out += _option_variables(cfg, iface)
         for i in range(p):
             for j in range(k):
                 out.append(Var(f"G_hat0[{i + 1},{j + 1}]", "Real", "parameter",
@@ -317,6 +380,7 @@ class ControllerSlave(FmiAdapter):
             g0.append(tuple(check_finite(f"parameter G_hat0[{i + 1},{j + 1}]",
                                          v[f"G_hat0[{i + 1},{j + 1}]"]) for j in range(k)))
         changes["g_hat0"] = tuple(g0)
+        changes.update(_option_changes(cfg, v))
 
         def radius(name: str) -> float:
             x = v[name]
@@ -415,6 +479,36 @@ class FSMC(ControllerSlave):
     fmu_description = (
         "Type-1 fuzzy adaptive sliding-mode controller (FSMC, eq. 34) for the two-link arm, "
         "paper configuration"
+    )
+
+
+class IT2AFSTCsmooth(ControllerSlave):
+    """Preset IT2-AFSTC-smooth (beyond the paper, issue 13)."""
+
+    config_name = "IT2-AFSTC-smooth"
+    fmu_description = (
+        "IT2-AFSTC preset beyond the paper: s universe 0.05, boundary layer phi = 1 of z, "
+        "gamma_a / 4, low-passed velocity (10 ms); tracks like IT2-AFSTC, as smooth as FSTC"
+    )
+
+
+class IT2AFSTCsmoothnoise(ControllerSlave):
+    """Preset IT2-AFSTC-smooth-noise (beyond the paper, issue 13)."""
+
+    config_name = "IT2-AFSTC-smooth-noise"
+    fmu_description = (
+        "IT2-AFSTC preset beyond the paper for a velocity noise of about 1e-3 rad/s: as "
+        "IT2-AFSTC-smooth with gamma_a = 0 and gamma_b / 4"
+    )
+
+
+class IT2AFSTCrobustG(ControllerSlave):
+    """Preset IT2-AFSTC-robust-G (beyond the paper, issue 13)."""
+
+    config_name = "IT2-AFSTC-robust-G"
+    fmu_description = (
+        "IT2-AFSTC preset beyond the paper for a poor initial G-hat: as IT2-AFSTC-smooth with "
+        "the measured velocity, gamma_g x 1000 and the G-hat projection g_floor = 0.5"
     )
 
 

@@ -38,8 +38,16 @@ STANDARD_FMUS: dict[str, tuple[str, tuple[str, ...], str]] = {
     "IT2AFSTC": ("IT2AFSTC", (_EXPORT, "fmu_controller"), "fmu_controller.fmu_slaves"),
     "FSTC": ("FSTC", (_EXPORT, "fmu_controller"), "fmu_controller.fmu_slaves"),
     "FSMC": ("FSMC", (_EXPORT, "fmu_controller"), "fmu_controller.fmu_slaves"),
+    # presets beyond the paper (issue 13)
+    "IT2AFSTCsmooth": ("IT2AFSTCsmooth", (_EXPORT, "fmu_controller"),
+                       "fmu_controller.fmu_slaves"),
+    "IT2AFSTCsmoothnoise": ("IT2AFSTCsmoothnoise", (_EXPORT, "fmu_controller"),
+                            "fmu_controller.fmu_slaves"),
+    "IT2AFSTCrobustG": ("IT2AFSTCrobustG", (_EXPORT, "fmu_controller"),
+                        "fmu_controller.fmu_slaves"),
     "TwoLinkArm": ("TwoLinkArm", (_EXPORT, "fmu_plant"), "fmu_plant.fmu_slaves"),
     "Reference": ("Reference", (_EXPORT, "fmu_plant"), "fmu_plant.fmu_slaves"),
+    "Sensor": ("Sensor", (_EXPORT, "fmu_plant"), "fmu_plant.fmu_slaves"),
 }
 
 _NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,63}$")

@@ -24,8 +24,10 @@ else:  # pragma: no cover - used when the project is installed
 
 from .arm import INTEGRATORS, ArmParams, ArmSimulator
 from .reference import SinusoidReference
+from .sensor import Sensor as _SensorModelClass
+from .sensor import SensorParams
 
-__all__ = ["Reference", "TwoLinkArm"]
+__all__ = ["Reference", "Sensor", "TwoLinkArm"]
 
 _X_NAMES = ("q[1]", "q[2]", "dq[1]", "dq[2]")
 _X0_NAMES = ("q0[1]", "q0[2]", "dq0[1]", "dq0[2]")
@@ -257,3 +259,96 @@ class Reference(FmiAdapter):
             self.ref = self._make_ref()
         except FmuFailure:
             self.ref = None
+
+
+_MEAS_NAMES = ("q_meas[1]", "q_meas[2]", "dq_meas[1]", "dq_meas[2]")
+_NOISE_NAMES = ("noise_q[1]", "noise_q[2]", "noise_dq[1]", "noise_dq[2]")
+_QUANT_NAMES = ("quantum_q[1]", "quantum_q[2]", "quantum_dq[1]", "quantum_dq[2]")
+_UNITS = ("rad", "rad", "rad/s", "rad/s")
+
+
+class Sensor(FmiAdapter):
+    """Measurement of the arm's state: Gaussian noise, quantisation, delay (beyond the paper).
+
+    Placed between the arm and the controller: inputs ``q[i]``, ``dq[i]`` (connect the arm's
+    outputs), outputs ``q_meas[i]``, ``dq_meas[i]`` (connect the controller's inputs). At
+    exitInitializationMode the sensor measures its inputs as the host set them (``x(t0)``); each
+    ``do_step`` measures its inputs again and publishes the result. Step it after the arm and
+    before the controller (Gauss-Seidel order arm, sensor, controller, or the master's
+    controller, arm, sensor, reference): its inputs are then ``x(t_(k+1))`` and the controller
+    reads at ``t_k`` the measurement of ``x(t_k)``, as the in-process loop with a
+    :class:`fmu_plant.sensor.Sensor` does (the same samples, bit for bit). Under a Jacobi master
+    the sensor adds one sample of delay.
+    """
+
+    fmu_description = (
+        "Sensor of the two-link arm (beyond the paper): Gaussian noise seeded per channel, "
+        "quantisation and a delay of whole samples on q and dq, between the arm and the "
+        "controller"
+    )
+
+    def _variables(self) -> list[Var]:
+        out = []
+        for name, unit in zip(_X_NAMES, _UNITS):
+            out.append(Var(name, "Real", "input", 0.0, unit=unit,
+                           description=f"true {name} (from the arm)"))
+        for name, src, unit in zip(_MEAS_NAMES, _X_NAMES, _UNITS):
+            out.append(Var(name, "Real", "output", 0.0, variability="discrete", unit=unit,
+                           description=f"measured {src}: noise, quantisation, delay"))
+        for name, unit in zip(_NOISE_NAMES, _UNITS):
+            out.append(Var(name, "Real", "parameter", 0.0, unit=unit, min=0.0,
+                           description="standard deviation of the Gaussian noise (>= 0)"))
+        for name, unit in zip(_QUANT_NAMES, _UNITS):
+            out.append(Var(name, "Real", "parameter", 0.0, unit=unit, min=0.0,
+                           description="quantisation step (>= 0, 0 = off)"))
+        out.append(Var("delay", "Integer", "parameter", 0, min=0, max=10_000,
+                       description="delay in whole samples (communication steps), 0..10000"))
+        out.append(Var("seed", "Integer", "parameter", 0, min=0,
+                       description="seed of the noise (>= 0); channel c uses "
+                                   "SeedSequence([seed, c])"))
+        return out
+
+    def __init__(self, **kwargs: Any) -> None:
+        self.sensor: _SensorModelClass | None = None
+        super().__init__(**kwargs)
+
+    def _params(self) -> SensorParams:
+        v = self.v
+        try:
+            return SensorParams(noise_std=tuple(v[n] for n in _NOISE_NAMES),
+                                quantum=tuple(v[n] for n in _QUANT_NAMES),
+                                delay=int(v["delay"]), seed=int(v["seed"]))
+        except (ValueError, TypeError) as exc:
+            raise FmuFailure(f"parameter out of range: {exc}") from exc
+
+    def _measure(self) -> None:
+        v = self.v
+        x = [v[n] for n in _X_NAMES]
+        for n, xv in zip(_X_NAMES, x):
+            if not math.isfinite(xv):
+                raise FmuFailure(f"input {n} = {xv!r} is not finite")
+        for n, y in zip(_MEAS_NAMES, self.sensor.measure(x)):
+            v[n] = y
+
+    def _initialize(self) -> None:
+        self.sensor = _SensorModel(self._params())
+        self._measure()
+
+    def _step(self, t: float, h: float) -> None:
+        self._measure()
+
+    def _model_state(self) -> Any:
+        return None if self.sensor is None else self.sensor.get_state()
+
+    def _restore_model_state(self, state: Any) -> None:
+        if state is None:
+            self.sensor = None
+            return
+        self.sensor = _SensorModel(self._params())
+        try:
+            self.sensor.set_state(state)
+        except ValueError as exc:
+            raise FmuFailure(f"sensor state rejected: {exc}") from exc
+
+
+_SensorModel = _SensorModelClass

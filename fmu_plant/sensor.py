@@ -20,6 +20,7 @@ period, in time order, and :meth:`Sensor.reset` starts over bit-identically.
 
 from __future__ import annotations
 
+import copy
 import math
 from collections import deque
 from collections.abc import Sequence
@@ -115,6 +116,27 @@ class Sensor:
                       for c in range(len(SENSOR_CHANNELS))]
         self._line: deque = deque()
         self.samples = 0
+
+    def get_state(self) -> dict:
+        """The generators' states, the delay line and the sample count (JSON-safe, copied)."""
+        return {"rngs": [r.bit_generator.state for r in self._rngs],
+                "line": [list(y) for y in self._line], "samples": self.samples,
+                "params": self.params.to_dict()}
+
+    def set_state(self, state: dict) -> None:
+        """Restore a state of :meth:`get_state` (of a sensor with the same parameters)."""
+        try:
+            rngs, line, samples = state["rngs"], state["line"], int(state["samples"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"state: not a sensor state ({exc})") from None
+        if state.get("params") != self.params.to_dict() or len(rngs) != len(self._rngs):
+            raise ValueError("state: saved by a sensor with other parameters")
+        fresh = [np.random.default_rng() for _ in rngs]
+        for r, s in zip(fresh, rngs):
+            r.bit_generator.state = copy.deepcopy(s)
+        self._rngs = fresh
+        self._line = deque([float(v) for v in y] for y in line)
+        self.samples = samples
 
     def measure(self, x: Sequence[float]) -> list[float]:
         """The measurement read at this period from the true state ``x`` (4 floats).

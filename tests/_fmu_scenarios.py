@@ -81,6 +81,8 @@ class Host:
             self.fmu.setReal([self.vr[name]], [float(value)])
         elif t == "Boolean":
             self.fmu.setBoolean([self.vr[name]], [bool(value)])
+        elif t == "String":
+            self.fmu.setString([self.vr[name]], [str(value)])
         else:
             self.fmu.setInteger([self.vr[name]], [int(value)])
 
@@ -571,6 +573,123 @@ def sc_const(fmu_dir: str, name: str, n: str, *pairs: str) -> None:
 
 
 SCENARIOS.update(generic=sc_generic, const=sc_const)
+
+
+# ----------------------------------------------------------------------------- sensor (issue 13)
+MEAS = ["q_meas[1]", "q_meas[2]", "dq_meas[1]", "dq_meas[2]"]
+
+
+def _sensor_settings(noise: float, seed: int, delay: int, quantum_q: float) -> dict:
+    return {"noise_dq[1]": noise, "noise_dq[2]": noise, "seed": seed, "delay": delay,
+            "quantum_q[1]": quantum_q, "quantum_q[2]": quantum_q}
+
+
+def sc_sensor_loop(fmu_dir: str, ctrl_name: str, config: str, n: str, noise: str, seed: str,
+                   delay: str, quantum_q: str, *overrides: str) -> None:
+    """Paper loop with a Sensor FMU between arm and controller (controller, arm, sensor,
+    reference) under fmpy, against run_closed_loop with the same SensorParams in-process.
+    ``overrides``: name=value controller parameters (numbers or strings)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    import numpy as np
+
+    from cosim.study.inprocess import run_closed_loop
+    from fmu_controller.controllers import paper_config
+    from fmu_plant.arm import ArmParams
+    from fmu_plant.sensor import SensorParams
+
+    n_steps = int(n)
+    sset = _sensor_settings(float(noise), int(seed), int(delay), float(quantum_q))
+    ctrl_params, cfg_changes = {}, {}
+    for pair in overrides:
+        k, v = pair.split("=", 1)
+        try:
+            val = float(v)
+        except ValueError:
+            val = v
+        ctrl_params[k] = val
+        cfg_changes[k] = val
+    c = Host(fmu_dir, ctrl_name, "Controller", logging=False)
+    p = Host(fmu_dir, "TwoLinkArm", "Arm", logging=False)
+    s = Host(fmu_dir, "Sensor", "Sensor", logging=False)
+    r = Host(fmu_dir, "Reference", "Reference", logging=False)
+    c.init(ctrl_params)
+    p.init({"coriolis_paper": True})
+    s.init({**sset, **dict(zip(ARM_X, p.get_reals(ARM_X)))})
+    r.init()
+    rows = []
+    for k in range(n_steps):
+        t = k * H
+        x = p.get_reals(ARM_X)
+        y = s.get_reals(MEAS)
+        xd = r.get_reals(ARM_REF)
+        c.set_reals(ARM_X + ARM_REF, y + xd)
+        assert c.step(t) == 0
+        u = c.get_reals(U)
+        p.set_reals(U, u)
+        assert p.step(t) == 0
+        s.set_reals(ARM_X, p.get_reals(ARM_X))
+        assert s.step(t) == 0
+        assert r.step(t) == 0
+        rows.append(x + xd[:2] + u + c.get_reals(["s[1]", "s[2]"]))
+    for h in (c, p, s, r):
+        h.free()
+    cfg = paper_config(config)
+    if "phi[1]" in cfg_changes:
+        cfg_changes["phi"] = (cfg_changes.pop("phi[1]"), cfg_changes.pop("phi[2]"))
+    cfg = cfg.replace(**cfg_changes)
+    sp = SensorParams(noise_std=(0.0, 0.0, float(noise), float(noise)),
+                      quantum=(float(quantum_q), float(quantum_q), 0.0, 0.0), delay=int(delay),
+                      seed=int(seed))
+    tr = run_closed_loop(cfg, ArmParams(coriolis="paper"), h=H, t_end=n_steps * H, sensor=sp)
+    ref = np.hstack([tr.q, tr.dq, tr.q_ref, tr.u, tr.s]).tolist()
+    result(max_diff=max_diff(rows, ref), rows=len(rows),
+           finite=all(math.isfinite(v) for row in rows for v in row))
+
+
+def sc_sensor_alone(fmu_dir: str) -> None:
+    """Sensor FMU on its own: noise statistics, seed reproducibility, delay, quantisation and a
+    bad parameter."""
+    def run(params, inputs_of_k, n):
+        h = Host(fmu_dir, "Sensor", "S", logging=False)
+        h.init({**params, **dict(zip(ARM_X, inputs_of_k(0)))})
+        out = [h.get_reals(MEAS)]
+        for k in range(n - 1):
+            h.set_reals(ARM_X, inputs_of_k(k + 1))
+            assert h.step(k * H) == 0
+            out.append(h.get_reals(MEAS))
+        h.free()
+        return out
+
+    n = 4000
+    const = [0.3, -0.2, 1.0, 2.0]
+    noisy = {"noise_dq[1]": 0.01, "noise_q[2]": 0.002, "seed": 9}
+    a = run(noisy, lambda k: const, n)
+    b = run(noisy, lambda k: const, n)
+    other = run({**noisy, "seed": 10}, lambda k: const, 50)
+    err_dq1 = [row[2] - const[2] for row in a]
+    err_q2 = [row[1] - const[1] for row in a]
+    mean = sum(err_dq1) / n
+    std = math.sqrt(sum((e - mean) ** 2 for e in err_dq1) / (n - 1))
+    mean2 = sum(err_q2) / n
+    std2 = math.sqrt(sum((e - mean2) ** 2 for e in err_q2) / (n - 1))
+    ramp = run({"delay": 3}, lambda k: [0.1 * k, -0.1 * k, 0.01 * k, 5.0], 10)
+    quant = run({"quantum_q[1]": 0.05}, lambda k: [0.012 * k, 0.0, 0.0, 0.0], 10)
+    # a bad parameter: init latches the failure, the step is refused
+    h = Host(fmu_dir, "Sensor", "Bad", logging=True)
+    status_init = 0
+    try:
+        h.init({"noise_q[1]": -1.0})
+    except Exception as exc:  # noqa: BLE001 - fmpy raises on a non-OK status
+        status_init = getattr(exc, "status", -1)
+    status_step = h.step(0.0)
+    msgs = [m for _, _, m in h.messages]
+    result(mean=mean, std=std, mean2=mean2, std2=std2, n=n, same=a == b,
+           differs=other != a[:50], exact_q1=all(row[0] == 0.3 for row in a),
+           ramp=ramp, quant=quant, status_init=status_init, status_step=status_step,
+           messages=msgs[-3:])
+
+
+SCENARIOS.update(sensor_loop=sc_sensor_loop, sensor_alone=sc_sensor_alone)
 
 
 if __name__ == "__main__":

@@ -21,7 +21,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = Path(__file__).resolve().parent / "_fmu_scenarios.py"
 EXAMPLE_TOML = ROOT / "examples" / "pendulum_it2afstc.toml"
-STANDARD = ("IT2AFSTC", "FSTC", "FSMC", "TwoLinkArm", "Reference")
+STANDARD = ("IT2AFSTC", "FSTC", "FSMC", "TwoLinkArm", "Reference", "Sensor", "IT2AFSTCsmooth",
+            "IT2AFSTCsmoothnoise", "IT2AFSTCrobustG")
 GENERIC_NAME = "PendulumIT2AFSTC"
 
 
