@@ -65,3 +65,17 @@ def test_robust_g_tracks_from_a_poor_initial_g_hat(fstc, scale):
     assert np.all(m["rms_e_ss"] < fstc["rms_e_ss"])
     if scale > 1:  # and better than the paper's IT2-AFSTC from the same guess
         assert np.all(m["rms_e_ss"] < metrics("IT2-AFSTC", g_hat0=g0)["rms_e_ss"])
+
+
+def test_cosim_paper_reports_presets_apart_as_beyond_the_paper(tmp_path):
+    from cosim.study.experiments import PaperRun, run_paper_in_process
+
+    res = run_paper_in_process(tmp_path, t_end=1.0, ss_start=0.5, figures=False,
+                               runs=(PaperRun("FSTC"), PaperRun("IT2-AFSTC-smooth")))
+    text = res["report"].read_text()
+    head, beyond = text.split("## Beyond the paper: this project's presets (not the paper's)")
+    assert "IT2-AFSTC-smooth" not in head.split("## The paper's claims")[0].split("## Metrics")[1]
+    assert "| IT2-AFSTC-smooth | 1 |" in beyond
+    (claim, holds, numbers), = res["preset_claims"]
+    assert claim.startswith("IT2-AFSTC-smooth (beyond the paper)") and "tracks x FSTC" in numbers
+    assert set(res["metrics"]) == {"FSTC", "IT2-AFSTC-smooth"}

@@ -12,7 +12,7 @@ import argparse
 from collections.abc import Callable
 from typing import Any
 
-from .experiments import run_paper_in_process
+from .experiments import BEYOND_PAPER_RUNS, PAPER_RUNS, run_paper_in_process
 from .paper_fmu import run_paper_through_fmus
 
 __all__ = ["add_paper_parser", "add_paper_subcommand"]
@@ -21,15 +21,19 @@ __all__ = ["add_paper_parser", "add_paper_subcommand"]
 def _run_through_fmus(args: argparse.Namespace) -> dict[str, Any]:
     return run_paper_through_fmus(
         args.out, t_end=args.t_end, ss_start=args.ss_start, fmu_dir=args.fmu_dir,
-        algorithm=args.algorithm, figures=not args.no_figures,
+        algorithm=args.algorithm, figures=not args.no_figures, runs=_runs(args),
         progress=None if args.quiet else print,
     )
+
+
+def _runs(args: argparse.Namespace):
+    return PAPER_RUNS + BEYOND_PAPER_RUNS if getattr(args, "presets", False) else PAPER_RUNS
 
 
 def _cmd_paper(args: argparse.Namespace, fmu_handler: Callable | None) -> int:
     if getattr(args, "in_process", False):
         res = run_paper_in_process(
-            args.out, t_end=args.t_end, ss_start=args.ss_start,
+            args.out, t_end=args.t_end, ss_start=args.ss_start, runs=_runs(args),
             figures=not args.no_figures, progress=None if args.quiet else print,
         )
     else:
@@ -37,6 +41,9 @@ def _cmd_paper(args: argparse.Namespace, fmu_handler: Callable | None) -> int:
     for text, holds, detail in res["claims"]:
         if not args.quiet:
             print(f"[{'ok' if holds else 'FAIL'}] {text}: {detail}")
+    for text, holds, detail in res.get("preset_claims", ()):
+        if not args.quiet:
+            print(f"[beyond the paper: {'ok' if holds else 'MISSED'}] {text}: {detail}")
     if not args.quiet:
         print(f"report: {res['report']}")
     failed = [n for n, m in res["metrics"].items() if m["status"] != "ok"]
@@ -49,9 +56,9 @@ def add_paper_parser(subparsers, fmu_handler: Callable | None = None):
     """Add ``paper`` to an ``argparse`` subparsers object.
 
     ``cosim paper [--out DIR] [--in-process] [--t-end 20] [--ss-start 5] [--fmu-dir DIR]
-    [--algorithm gauss-seidel|jacobi] [--no-figures] [--quiet]``: through the FMUs by default
-    (:func:`cosim.study.paper_fmu.run_paper_through_fmus`, building missing or stale FMUs),
-    in-process with ``--in-process`` (:func:`run_paper_in_process`). ``fmu_handler(args) ->
+    [--algorithm gauss-seidel|jacobi] [--presets] [--no-figures] [--quiet]``: through the FMUs
+    by default (:func:`cosim.study.paper_fmu.run_paper_through_fmus`, building missing or stale
+    FMUs), in-process with ``--in-process`` (:func:`run_paper_in_process`). ``fmu_handler(args) ->
     dict`` replaces the FMU path (tests). Returns the new sub-parser. Both ``func`` and
     ``handler`` defaults are set to the command function.
     """
@@ -66,6 +73,9 @@ def add_paper_parser(subparsers, fmu_handler: Callable | None = None):
     p.add_argument("--t-end", type=float, default=20.0, help="run length (s), default 20")
     p.add_argument("--ss-start", type=float, default=5.0,
                    help="steady-state window start (s), default 5")
+    p.add_argument("--presets", action="store_true",
+                   help="also run this project's presets beyond the paper (IT2-AFSTC-smooth, "
+                        "-smooth-noise, -robust-G), reported apart from the paper's runs")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true")
 

@@ -19,8 +19,11 @@ from fmu_plant.arm import INTEGRATORS, ArmParams
 from .inprocess import Trajectory, run_closed_loop
 
 __all__ = [
+    "BEYOND_PAPER_RUNS",
     "PAPER_RUNS",
     "PaperRun",
+    "check_preset_targets",
+    "is_beyond_paper",
     "check_paper_claims",
     "run_paper_in_process",
     "run_paper_trajectories",
@@ -54,6 +57,55 @@ class PaperRun:
 PAPER_RUNS: tuple[PaperRun, ...] = tuple(
     PaperRun(n) for n in ("IT2-AFSTC", "FSTC", "FSMC", "FSTC-high", "FSMC-high")
 )
+
+
+#: The presets beyond the paper (issue 13: this project's, not the paper's), run on the same plant
+#: and reported apart from the paper's runs (``cosim paper --presets``).
+BEYOND_PAPER_RUNS: tuple[PaperRun, ...] = tuple(
+    PaperRun(n) for n in ("IT2-AFSTC-smooth", "IT2-AFSTC-smooth-noise", "IT2-AFSTC-robust-G")
+)
+
+
+def is_beyond_paper(name: str) -> bool:
+    """True for the runs of :data:`BEYOND_PAPER_RUNS`."""
+    return any(r.name == name for r in BEYOND_PAPER_RUNS)
+
+
+#: Tracking ratio each preset targets on the paper run (issue 13): 5x; the noise preset trades
+#: tracking for noise tolerance, its target (under 1e-3 rad/s velocity noise) is 3x.
+PRESET_TRACK_RATIO = {"IT2-AFSTC-smooth": 5.0, "IT2-AFSTC-smooth-noise": 3.0,
+                      "IT2-AFSTC-robust-G": 5.0}
+
+
+def check_preset_targets(metrics: Mapping[str, Mapping[str, Any]]
+                         ) -> list[tuple[str, bool, str]]:
+    """The issue-13 target of each preset run present in ``metrics`` (beyond the paper):
+    ``rms_e_ss <= FSTC / r`` (``r`` of :data:`PRESET_TRACK_RATIO`) and ``chattering_ss``,
+    ``tv_u_per_s_ss <= FSTC``, both joints. Returns ``(claim, holds, numbers)`` triples."""
+    out = []
+    f = metrics.get("FSTC")
+    for run in BEYOND_PAPER_RUNS:
+        m = metrics.get(run.name)
+        if m is None:
+            continue
+        track_ratio = PRESET_TRACK_RATIO[run.name]
+        claim = (f"{run.name} (beyond the paper): rms_e_ss <= FSTC/{track_ratio:g}, "
+                 "chattering_ss and tv_u_per_s_ss <= FSTC (both joints)")
+        keys = ("rms_e_ss", "chattering_ss", "tv_u_per_s_ss")
+        if (f is None or m.get("status", "ok") != "ok" or f.get("status", "ok") != "ok"
+                or not all(k in m and k in f for k in keys)):
+            out.append((claim, False, "missing or failed run"))
+            continue
+        tx = [b / a if a > 0 else math.inf for a, b in zip(m["rms_e_ss"], f["rms_e_ss"])]
+        ch = [a / b if b > 0 else math.inf for a, b in zip(m["chattering_ss"],
+                                                           f["chattering_ss"])]
+        tv = [a / b if b > 0 else math.inf for a, b in zip(m["tv_u_per_s_ss"],
+                                                           f["tv_u_per_s_ss"])]
+        holds = min(tx) >= track_ratio and max(ch) <= 1 and max(tv) <= 1
+        out.append((claim, holds, "tracks x FSTC " + ", ".join(f"{v:.3g}" for v in tx)
+                    + "; chattering / FSTC " + ", ".join(f"{v:.3g}" for v in ch)
+                    + "; TV / FSTC " + ", ".join(f"{v:.3g}" for v in tv)))
+    return out
 
 
 def run_paper_trajectories(
@@ -217,12 +269,16 @@ def write_paper_results(
             csv_files[name] = tr.to_csv(out / f"{name}.csv")
     metrics_path = out / "metrics.json"
     metrics_path.write_text(json.dumps(metrics, indent=2, allow_nan=True))
-    claims = check_paper_claims(metrics)
+    paper_metrics = {n: m for n, m in metrics.items() if not is_beyond_paper(n)}
+    beyond = {n: m for n, m in metrics.items() if is_beyond_paper(n)}
+    claims = check_paper_claims(paper_metrics)
+    preset_claims = check_preset_targets(metrics)
     figs = []
     if figures:
         from .plots import plot_paper_figures
 
-        figs = plot_paper_figures(trajs, out)
+        figs = plot_paper_figures({n: tr for n, tr in trajs.items() if not is_beyond_paper(n)},
+                                  out)
     from .report import write_report
 
     r0 = runs[0] if runs else PAPER_RUNS[0]
@@ -239,10 +295,12 @@ def write_paper_results(
         "reference": "q_d = [sin t, cos t]",
         **(settings_extra or {}),
     }
-    report = write_report(out / "report.md", metrics, figs, settings, claims, csv_files)
+    report = write_report(out / "report.md", paper_metrics, figs, settings, claims, csv_files,
+                          beyond=beyond, beyond_claims=preset_claims)
     return {
         "metrics": metrics,
         "claims": claims,
+        "preset_claims": preset_claims,
         "report": report,
         "metrics_json": metrics_path,
         "csv": csv_files,

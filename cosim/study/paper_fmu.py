@@ -27,8 +27,11 @@ __all__ = ["PAPER_FMU", "load_build_script", "paper_parameters", "run_paper_thro
            "trajectory_from_result"]
 
 #: Run name -> controller FMU (the high-gain runs reuse the baselines with other gains).
+#: The presets beyond the paper have FMUs of their own (their parameters' start values).
 PAPER_FMU = {"IT2-AFSTC": "IT2AFSTC", "FSTC": "FSTC", "FSMC": "FSMC", "FSTC-high": "FSTC",
-             "FSMC-high": "FSMC"}
+             "FSMC-high": "FSMC", "IT2-AFSTC-smooth": "IT2AFSTCsmooth",
+             "IT2-AFSTC-smooth-noise": "IT2AFSTCsmoothnoise",
+             "IT2-AFSTC-robust-G": "IT2AFSTCrobustG"}
 
 _ROOT = Path(__file__).resolve().parents[2]
 

@@ -60,8 +60,13 @@ def write_report(
     settings: Mapping[str, Any],
     claims: Sequence[tuple[str, bool, str]] = (),
     csv_files: Mapping[str, Path] | None = None,
+    beyond: Mapping[str, Mapping[str, Any]] | None = None,
+    beyond_claims: Sequence[tuple[str, bool, str]] = (),
 ) -> Path:
     """Write ``report.md`` with the settings, the metrics table, the claims and the figures.
+
+    ``beyond`` (metrics of the presets beyond the paper) and ``beyond_claims`` get a section of
+    their own, marked as this project's and not the paper's.
 
     Figure and CSV links are relative to the report's folder.
     """
@@ -98,6 +103,21 @@ def write_report(
         for text, holds, detail in claims:
             out.append(f"| {text} | {'yes' if holds else '**NO**'} | {detail} |")
         out.append("")
+    if beyond:
+        out.append("## Beyond the paper: this project's presets (not the paper's)")
+        out.append("")
+        out.append("Same plant, reference and settings; the controllers are IT2-AFSTC with "
+                   "options this project adds (issue 13; `fmu_controller.config.paper_config`). "
+                   "They are not part of the paper's experiment and its claims above.")
+        out.append("")
+        out.append(metrics_table_markdown(beyond))
+        out.append("")
+        if beyond_claims:
+            out.append("| target (beyond the paper) | holds | numbers |")
+            out.append("|---|---|---|")
+            for text, holds, detail in beyond_claims:
+                out.append(f"| {text} | {'yes' if holds else '**NO**'} | {detail} |")
+            out.append("")
     if csv_files:
         out.append("## Trajectories")
         out.append("")
