@@ -223,6 +223,7 @@ class ControllerSlave(FmiAdapter):
         self.cfg0 = self._base_config()
         self.iface = self._interface(self.cfg0)
         self.ctrl = None
+        self._period_warned = False
         if self.fmu_config is not None:
             extra = json.loads(self.fmu_config).get("fmu", {})
             if extra.get("description"):
@@ -285,6 +286,11 @@ class ControllerSlave(FmiAdapter):
                        description="number of fuzzy inputs clipped at their universe "
                                    "in the last step"))
         # parameters
+        out.append(Var("sample_period", "Real", "parameter", float(self.fmu_experiment[2]),
+                       unit="s", min=0.0,
+                       description="control period the controller is designed for (s, > 0); "
+                                   "the law runs at the host's communication step, and a "
+                                   "warning is logged once when that step differs"))
         for i in range(p):
             out.append(Var(f"lambda[{i + 1}]", "Real", "parameter", float(cfg.lam[i]),
                            unit="1/s", min=0.0,
@@ -328,7 +334,29 @@ class ControllerSlave(FmiAdapter):
                 out.append(Var(f"s_range[{i + 1}]", "Real", "parameter",
                                float(cfg.s_radius[i]), unit=iface.state_units[(n - 1) * p + i],
                                min=0.0, description=f"radius of the universe of s_{i + 1} (> 0)"))
+        xc = cfg.state_centre or (0.0,) * (n * p)
+        sc = cfg.s_centre or (0.0,) * p
+        for idx, name in enumerate(self._centre_names()[0]):
+            out.append(Var(name, "Real", "parameter", float(xc[idx]),
+                           unit=iface.state_units[idx],
+                           description=f"centre c of the universe [c - r, c + r] of "
+                                       f"{iface.state[idx]} (0: the paper's [-r, r])"))
+        for i, name in enumerate(self._centre_names()[1]):
+            out.append(Var(name, "Real", "parameter", float(sc[i]),
+                           unit=iface.state_units[(n - 1) * p + i],
+                           description=f"centre of the universe of s_{i + 1} (0: [-r, r])"))
         return out
+
+    def _centre_names(self) -> tuple[list[str], list[str]]:
+        """FMI names of the universe centres: ``q_centre[i]``, ``dq_centre[i]`` (arm) or
+        ``state_centre[i]`` (generic), and ``s_centre[i]``."""
+        n, p = self.cfg0.n, self.cfg0.p
+        if self.iface.ranges == "arm":
+            xs = [f"q_centre[{i + 1}]" for i in range(p)] + [f"dq_centre[{i + 1}]"
+                                                              for i in range(p)]
+        else:
+            xs = [f"state_centre[{i + 1}]" for i in range(n * p)]
+        return xs, [f"s_centre[{i + 1}]" for i in range(p)]
 
     def to_xml(self, model_options: dict[str, str] | None = None):  # noqa: D102
         extra = self._units()
@@ -400,6 +428,11 @@ class ControllerSlave(FmiAdapter):
             changes["state_radius"] = tuple(radius(f"state_range[{i + 1}]")
                                             for i in range(n * p))
             changes["s_radius"] = tuple(radius(f"s_range[{i + 1}]") for i in range(p))
+        xs, ss = self._centre_names()
+        xc = tuple(check_finite(f"parameter {nm}", v[nm]) for nm in xs)
+        sc = tuple(check_finite(f"parameter {nm}", v[nm]) for nm in ss)
+        changes["state_centre"] = xc if any(xc) else None
+        changes["s_centre"] = sc if any(sc) else None
         try:
             return dataclasses.replace(cfg, **changes)
         except (ValueError, TypeError) as exc:
@@ -413,7 +446,24 @@ class ControllerSlave(FmiAdapter):
             raise FmuFailure(f"parameters rejected by the controller: {exc}") from exc
 
     def _initialize(self) -> None:
+        period = self.v["sample_period"]
+        if not (math.isfinite(period) and period > 0.0):
+            raise FmuFailure(f"parameter sample_period = {period!r} is out of range: must be "
+                             "finite and > 0")
+        self._period_warned = False
         self.ctrl = self._make_controller()
+
+    def _check_period(self, h: float) -> None:
+        """Warn once (logger and stderr) when the host's step is not ``sample_period``."""
+        period = self.v["sample_period"]
+        if self._period_warned or abs(h - period) <= 1e-6 * period:
+            return
+        self._period_warned = True
+        text = (f"{type(self).__name__} instance '{self.instance_name}': the communication "
+                f"step {h!r} s differs from sample_period = {period!r} s; the control law "
+                f"runs at the communication step (with fmpy's simulate_fmu pass "
+                f"output_interval={period!r})")
+        self.warn(text)
 
     def _step(self, t: float, h: float) -> None:
         v = self.v
@@ -424,6 +474,7 @@ class ControllerSlave(FmiAdapter):
                 if not math.isfinite(v[name]):
                     raise FmuFailure(f"input {name} = {v[name]!r} is not finite")
         ctrl = self.ctrl
+        self._check_period(h)
         try:
             u = ctrl.step_values(self.grid_time(t, h), xs, rs)
         except ValueError as exc:

@@ -6,17 +6,19 @@ module holds everything that is about pythonfmu and nothing about the models:
 * the slave's variable table (:class:`~fmu_export.model_description.Var`), registered with
   pythonfmu and rendered by :func:`~fmu_export.model_description.render_model_description`
   (the ``to_xml`` override: a complete ``modelDescription.xml`` with a GUID fixed by the build);
-* error containment (DESIGN.md section 4): a Python exception anywhere in a pythonfmu callback
-  becomes fmi2Fatal and may crash the host afterwards, so setters store without raising, getters
+* error containment (DESIGN.md section 4): a Python exception escaping a callback becomes
+  fmi2Error in the export library (``fmu_export/c/fmi2_python_slave.c``), after which a host
+  stops the simulation, so setters store without raising, getters
   never raise, :meth:`FmiAdapter.do_step` validates and catches everything, logs a message naming
   the variable and the value through the FMI logger *and* on stderr, latches the failure and
   returns False (fmi2Discard) now and at every later step;
 * real FMU state: :meth:`FmiAdapter._get_fmu_state` / :meth:`FmiAdapter._set_fmu_state` save
   and restore every variable and the model's internal state (learned parameters, integrators)
   as a deep, JSON-safe copy (pythonfmu's default keeps a reference to live objects and saves
-  registered variables only); pythonfmu serialises that dict with ``json``.
+  registered variables only); the export library serialises that dict with pythonfmu's
+  ``_fmu_state_to_bytes`` (JSON).
 
-``fmi2Reset`` is handled by pythonfmu itself: it constructs a new Python instance, which is the
+``fmi2Reset`` is handled by the export library: it constructs a new Python instance, which is the
 freshly instantiated state by construction.
 """
 
@@ -72,11 +74,12 @@ def check_nonnegative(name: str, value: float) -> float:
 
 
 def _dedupe_sys_path(resources: str | None) -> None:
-    """Drop the copies of ``resources`` that pythonfmu adds to sys.path at every instantiation.
+    """Drop repeated copies of ``resources`` on sys.path.
 
-    pythonfmu's fmi2Instantiate inserts the resources folder at ``sys.path[0]`` each time, so
-    a host that instantiates an FMU many times grows sys.path (and slows every later import).
-    The first occurrence stays; the FMU's modules are already imported anyway.
+    pythonfmu 0.7.0's own fmi2Instantiate inserted the resources folder at ``sys.path[0]`` each
+    time, so a host that instantiated an FMU many times grew sys.path; the project's export
+    library adds it once, so this only guards a slave run by another export library. The first
+    occurrence stays; the FMU's modules are already imported anyway.
     """
     if not resources:
         return
@@ -161,16 +164,23 @@ class FmiAdapter(Fmi2Slave):
         """Build the model from ``self.v`` parameters; raise FmuFailure on a bad value."""
         raise NotImplementedError
 
+    #: How far (in steps h0) a time may be from its rounded grid point and still count as it:
+    #: a host clock accumulated in floats (``t += h``, as ecos keeps it) drifts by about
+    #: ``n^2 eps h`` after n steps, under 1e-3 h for two million steps; further off, the host
+    #: has left the grid (a step changed to a non-multiple) and its time is used as given.
+    GRID_SLACK: ClassVar[float] = 1e-3
+
     def _grid_index(self, t: float, h: float) -> int | None:
-        """``k`` when ``t`` is within ``1e-9 h0`` of the grid point ``t0 + k h0``, else None;
-        ``h0`` is the host's first step size."""
+        """``k = round((t - t0) / h0)``, the whole number of host steps ``t`` stands for
+        (``h0`` the host's first step size), or None when ``t`` is more than
+        ``GRID_SLACK h0`` away from ``t0 + k h0``."""
         if t == self._grid_last[0]:  # the end of the last step asked for
             return self._grid_last[1]
         if self._grid_step is None:
             self._grid_step = h
         g = self._grid_step
         k = round((t - self.start_time) / g)
-        k = k if k >= 0 and abs(t - (self.start_time + k * g)) <= 1e-9 * g else None
+        k = k if k >= 0 and abs(t - (self.start_time + k * g)) <= self.GRID_SLACK * g else None
         self._grid_last = (t, k)
         return k
 
@@ -179,9 +189,11 @@ class FmiAdapter(Fmi2Slave):
 
         DESIGN.md: ``t_k = t0 + k h`` is computed, never accumulated. Hosts differ in how they
         compute it (libcosim counts nanoseconds, so its times and step sizes can be an ulp off
-        ``k h``): a ``t`` within ``1e-9 h0`` of a point of the grid of the host's first step
-        size ``h0`` is taken as that point, so the models see the same times under every master
-        and under the in-process loop. Off the grid (a host that changed its step to a
+        ``k h``; ecos and fmpy-style loops accumulate ``t += h`` in floats, which drifts by
+        more than 1e-9 h after a few seconds): ``t`` is rounded to a whole number of the
+        host's first step ``h0``, ``k = round((t - t0) / h0)``, and taken as ``t0 + k h0``, so
+        the models see the same times under every master and under the in-process loop. Off
+        the grid (more than ``GRID_SLACK h0`` away: a host that changed its step to a
         non-multiple) ``t`` is used as given.
         """
         k = self._grid_index(t, h)
@@ -360,6 +372,18 @@ class FmiAdapter(Fmi2Slave):
             self.failed = text
         try:
             self.log(text, Fmi2Status.discard)
+        except Exception:  # noqa: BLE001
+            pass
+        try:
+            print(text, file=sys.stderr, flush=True)
+        except Exception:  # noqa: BLE001
+            pass
+
+    def warn(self, text: str) -> None:
+        """Log ``text`` with status warning through the FMI logger and on stderr (visible
+        with logging off); never raises."""
+        try:
+            self.log(text, Fmi2Status.warning)
         except Exception:  # noqa: BLE001
             pass
         try:

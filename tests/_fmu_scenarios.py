@@ -130,19 +130,23 @@ def ctrl_inputs(k: int) -> list[float]:
 
 
 # ----------------------------------------------------------------------------- closed loops
-def fmpy_loop(fmu_dir: str, ctrl_name: str, n_steps: int, jacobi: bool, params=None):
+def fmpy_loop(fmu_dir: str, ctrl_name: str, n_steps: int, jacobi: bool, params=None,
+              accumulate: bool = False, ctrl_params=None):
     """Paper loop under plain fmpy; rows k hold x(t_k), x_d(t_k), u_k (Gauss-Seidel) or the
-    values exchanged at t_k (Jacobi: the plant gets u_(k-1))."""
+    values exchanged at t_k (Jacobi: the plant gets u_(k-1)). ``accumulate``: the host's clock
+    is ``t += H`` in floats (as ecos keeps it) instead of ``k * H``."""
     c = Host(fmu_dir, ctrl_name, "Controller", logging=False)
     p = Host(fmu_dir, "TwoLinkArm", "Arm", logging=False)
     r = Host(fmu_dir, "Reference", "Reference", logging=False)
-    c.init()
+    c.init(ctrl_params)
     p.init({"coriolis_paper": True, **(params or {})})
     r.init()
     rows = []
     u_prev = c.get_reals(U)
+    t_acc = 0.0
     for k in range(n_steps):
-        t = k * H
+        t = t_acc if accumulate else k * H
+        t_acc += H
         x = p.get_reals(ARM_X)
         xd = r.get_reals(ARM_REF)
         if jacobi:
@@ -164,56 +168,46 @@ def fmpy_loop(fmu_dir: str, ctrl_name: str, n_steps: int, jacobi: bool, params=N
     return rows
 
 
-def direct_loop(ctrl_config: str, n_steps: int):
-    """The same loop over the project's objects in this process (no FMI)."""
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from fmu_controller.controllers import make_controller, paper_config
-    from fmu_plant.arm import ArmParams, ArmSimulator
-    from fmu_plant.reference import SinusoidReference
-
-    ctrl = make_controller(paper_config(ctrl_config))
-    sim = ArmSimulator(ArmParams(coriolis="paper"), x0=(1.2, 0.4, 0.0, 0.0))
-    ref = SinusoidReference()
-    rows = []
-    for k in range(n_steps):
-        t = k * H
-        x = sim.x
-        xd = ref.evaluate(t)
-        u = ctrl.step(t, x, xd)
-        rows.append([*x.tolist(), *xd[:2].tolist(), *u.tolist(), *ctrl.s.tolist()])
-        sim.advance(t, H, u)
-    return rows, "direct loop over Controller/ArmSimulator"
-
-
 def inprocess_rows(ctrl_config: str, n_steps: int):
-    """cosim.study.inprocess.run_closed_loop if available, else :func:`direct_loop`."""
+    """The same loop in this process by ``cosim.study.inprocess.run_closed_loop`` (no FMI).
+
+    No fallback: if the in-process runner fails or returns another length, the scenario fails
+    (a comparison against a silently substituted reference would prove nothing about it).
+    """
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    try:
-        import numpy as np
+    import numpy as np
 
-        from cosim.study.inprocess import run_closed_loop
-        from fmu_controller.controllers import paper_config
-        from fmu_plant.arm import ArmParams
+    from cosim.study.inprocess import run_closed_loop
+    from fmu_controller.controllers import paper_config
+    from fmu_plant.arm import ArmParams
 
-        traj = run_closed_loop(paper_config(ctrl_config), arm_params=ArmParams(coriolis="paper"),
-                               h=H, t_end=n_steps * H)
-        cols = []
-        for names in (("q", 2), ("dq", 2), ("q_ref", 2), ("u", 2), ("s", 2)):
-            arr = np.asarray(getattr(traj, names[0]))
-            cols.append(arr[:n_steps].reshape(n_steps, -1))
-        rows = np.hstack(cols).tolist()
-        if len(rows) != n_steps:
-            raise ValueError("trajectory length")
-        return rows, "cosim.study.inprocess.run_closed_loop"
-    except Exception as exc:  # noqa: BLE001 - fall back on the direct loop
-        rows, label = direct_loop(ctrl_config, n_steps)
-        return rows, f"{label} (run_closed_loop unavailable: {type(exc).__name__}: {exc})"
+    traj = run_closed_loop(paper_config(ctrl_config), arm_params=ArmParams(coriolis="paper"),
+                           h=H, t_end=n_steps * H)
+    cols = []
+    for name in ("q", "dq", "q_ref", "u", "s"):
+        arr = np.asarray(getattr(traj, name))
+        if arr.shape[0] != n_steps:
+            raise ValueError(f"run_closed_loop: {name} has {arr.shape[0]} rows, expected "
+                             f"{n_steps}")
+        cols.append(arr.reshape(n_steps, -1))
+    return np.hstack(cols).tolist(), "cosim.study.inprocess.run_closed_loop"
 
 
 def max_diff(a, b) -> float:
+    """Largest |a - b| over two records of equal shape; fails on NaN/inf or a length mismatch.
+
+    Raises ``ValueError`` naming the row (and column) where the records cannot be compared, so
+    a scenario never reports a small difference over a truncated or non-finite record.
+    """
+    if len(a) != len(b):
+        raise ValueError(f"max_diff: records have {len(a)} and {len(b)} rows")
     m = 0.0
-    for ra, rb in zip(a, b):
-        for x, y in zip(ra, rb):
+    for k, (ra, rb) in enumerate(zip(a, b)):
+        if len(ra) != len(rb):
+            raise ValueError(f"max_diff: row {k} has {len(ra)} and {len(rb)} columns")
+        for j, (x, y) in enumerate(zip(ra, rb)):
+            if not (math.isfinite(x) and math.isfinite(y)):
+                raise ValueError(f"max_diff: row {k}, column {j} is not finite ({x}, {y})")
             m = max(m, abs(x - y))
     return m
 
@@ -549,6 +543,8 @@ def sc_generic(fmu_dir: str, name: str = "PendulumIT2AFSTC", toml: str = "",
         assert c.step(t) == 0
         ua = c.get_reals(names["control"])
         ub = ctrl.step(t, np.array(xb), np.array(ref)).tolist()
+        if not (math.isfinite(ua[0]) and math.isfinite(ub[0])):
+            raise ValueError(f"generic: u is not finite at step {k} ({ua[0]}, {ub[0]})")
         diff = max(diff, abs(ua[0] - ub[0]))
         xa = pend(xa, ua[0])
         xb = pend(xb, ub[0])
@@ -572,7 +568,66 @@ def sc_const(fmu_dir: str, name: str, n: str, *pairs: str) -> None:
     result(status=st, outputs=h.fmu.getReal(outs))
 
 
-SCENARIOS.update(generic=sc_generic, const=sc_const)
+def sc_float_clock(fmu_dir: str, ctrl_name: str = "IT2AFSTC", n: str = "20000") -> None:
+    """The paper loop with the host clock accumulated in floats vs computed as k h."""
+    acc = fmpy_loop(fmu_dir, ctrl_name, int(n), jacobi=False, accumulate=True)
+    ref = fmpy_loop(fmu_dir, ctrl_name, int(n), jacobi=False)
+    t, drift = 0.0, 0.0
+    for k in range(int(n)):
+        drift = max(drift, abs(t - k * H))
+        t += H
+    result(max_diff=max_diff(acc, ref), clock_drift_over_h=drift / H, rows=len(acc))
+
+
+def sc_sample_period(fmu_dir: str, ctrl_name: str, h: str, period: str = "") -> None:
+    """A controller stepped at h (with sample_period = period when given): its warnings."""
+    c = Host(fmu_dir, ctrl_name, "Controller", logging=True)
+    c.init({"sample_period": float(period)} if period else None)
+    for k in range(5):
+        st = c.step(k * float(h), float(h))
+    result(status=st, warnings=[m for s, _, m in c.messages if s == 1])
+
+
+def sc_no_numpy(fmu_dir: str, name: str = "IT2AFSTC", logging: str = "0") -> None:
+    """Instantiate with numpy hidden from the FMU (fmpy set up first; loggingOn = logging)."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import (
+        FMU2Slave,
+        calloc,
+        fmi2CallbackAllocateMemoryTYPE,
+        fmi2CallbackFreeMemoryTYPE,
+        fmi2CallbackFunctions,
+        fmi2CallbackLoggerTYPE,
+        free,
+    )
+    from fmpy.logging import addLoggerProxy
+
+    path = str(Path(fmu_dir) / f"{name}.fmu")
+    md = read_model_description(path)
+    messages: list[str] = []
+
+    def logger(env, inst, status, category, message):
+        messages.append((message or b"").decode())
+
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(logger)
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    addLoggerProxy(byref(cb))
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(path),
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="inst")
+    for mod in [m for m in sys.modules if m == "numpy" or m.startswith("numpy.")]:
+        sys.modules[mod] = None  # "import numpy" now raises ImportError
+    try:
+        fmu.instantiate(callbacks=cb, loggingOn=logging == "1")
+        ok, err = True, ""
+    except Exception as exc:  # fmpy raises when fmi2Instantiate returns NULL
+        ok, err = False, str(exc)
+    result(instantiated=ok, error=err, log=messages)
+
+
+SCENARIOS.update(generic=sc_generic, const=sc_const, float_clock=sc_float_clock,
+                 sample_period=sc_sample_period, no_numpy=sc_no_numpy)
 
 
 # ----------------------------------------------------------------------------- sensor (issue 13)

@@ -14,21 +14,23 @@ pytestmark = pytest.mark.fmu
 def test_closed_loop_fmpy_equals_in_process():
     r = run_scenario("closed_loop", "IT2AFSTC", "IT2-AFSTC", "2000")
     assert r["rows"] == 2000 and r["finite"], r
-    assert r["max_diff"] <= 1e-12, r
+    assert r["reference"] == "cosim.study.inprocess.run_closed_loop", r
+    assert r["max_diff"] == 0.0, r  # README: the FMUs equal the in-process loop bit for bit
 
 
 @pytest.mark.parametrize("name", ["FSTC", "FSMC"])
 def test_baseline_closed_loops_equal_in_process(name):
     r = run_scenario("closed_loop", name, name, "500")
-    assert r["max_diff"] <= 1e-12, r
+    assert r["rows"] == 500 and r["max_diff"] == 0.0, r
 
 
 def test_libcosim_jacobi_equals_fmpy_jacobi():
     r = run_scenario("libcosim", "IT2AFSTC", "2000")
     assert r["ok"] and r["rows"] == 2000, r
-    assert r["max_diff"] <= 1e-9, r
-    # the Jacobi delay of one sample on u is real and visible (documented, not hidden)
-    assert r["jacobi_vs_gauss_seidel_x"] > 1e-6, r
+    assert r["max_diff"] == 0.0, r  # README: equals a plain fmpy Jacobi loop exactly (0.0)
+    # the Jacobi delay of one sample on u: the arm states (q, dq) of the two schemes differ by
+    # up to 0.496 (dq[2], rad/s) in the first 2 s; pinned +-10 %
+    assert 0.45 < r["jacobi_vs_gauss_seidel_x"] < 0.55, r
 
 
 @pytest.mark.parametrize("name,kind", [("IT2AFSTC", "controller"), ("FSTC", "controller"),
@@ -88,5 +90,7 @@ def test_instantiate_free_leak_is_bounded():
     r = run_scenario("leak", "IT2AFSTC", "500")
     print(f"RSS growth over {r['cycles']} instantiate/free cycles: {r['growth_kb']:.0f} kB "
           f"({r['per_cycle_kb']:.1f} kB per cycle)")
-    assert r["per_cycle_kb"] < 64.0, r  # generous: pythonfmu itself leaks ~10 kB per cycle
-    assert r["sys_path_len"] < 50, r  # the adapter drops pythonfmu's repeated sys.path entries
+    # generous: with pythonfmu's own export library RSS grew 8.2 kB per cycle over 500 cycles
+    # (linearly); with the project's 4.8 kB, levelling off (1.2 kB per cycle over 2000)
+    assert r["per_cycle_kb"] < 64.0, r
+    assert r["sys_path_len"] < 50, r  # the resources folder is on sys.path once
