@@ -238,7 +238,10 @@ def paper_config(name: str = "IT2-AFSTC") -> ControllerConfig:
           (here ``M^-1`` has diagonal entries >= 1 over the masses of section 5.2, >= 0.67 over
           the widened-uncertainty campaign's), so the
           floor never excludes the true input gains' scale while ``sigma_min(G-hat) >=
-          g_floor / sqrt(p)`` keeps ``G-hat^-1`` bounded.
+          g_floor / sqrt(p)`` keeps ``G-hat^-1`` bounded. Measured: bounded from 0.05x to 100x
+          the paper's G-hat(0) on the paper's plant, but the fast G-hat learning loses 7 of the
+          30 draws of the widened-uncertainty campaign and amplifies velocity noise: use it for
+          a poor guess on a plant whose uncertainty is the paper's, with a clean velocity.
     """
     if name == "IT2-AFSTC":
         return ControllerConfig()
