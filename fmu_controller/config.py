@@ -13,14 +13,18 @@ from dataclasses import dataclass
 __all__ = [
     "ControllerConfig",
     "PAPER_RUN_NAMES",
+    "PRESET_NAMES",
     "paper_config",
     "config_from_dict",
 ]
 
+VELOCITY_SOURCES = ("measured", "levant", "lowpass")
 REACHING_LAWS = ("fuzzy_super_twisting", "super_twisting", "sign")
 FUZZY_KINDS = ("it2", "t1")
 MF_FAMILIES = ("gauss_std", "gauss_mean", "triangular")
 PAPER_RUN_NAMES = ("IT2-AFSTC", "FSTC", "FSMC", "FSTC-high", "FSMC-high")
+#: Presets beyond the paper (issue 13), built on IT2-AFSTC; see :func:`paper_config`.
+PRESET_NAMES = ("IT2-AFSTC-smooth", "IT2-AFSTC-smooth-noise", "IT2-AFSTC-robust-G")
 
 _HALF_PI = math.pi / 2
 
@@ -39,7 +43,8 @@ class ControllerConfig:
         eq. 35) or ``"sign"`` (FSMC, eq. 34).
     fuzzy : ``"it2"`` or ``"t1"``: the kind of the F-hat, G-hat (and gain) fuzzy systems.
     lam : sliding-surface slopes lambda_i (eq. 7), > 0.
-    gamma_f, gamma_g, gamma_a, gamma_b : learning rates of eqs 13 and 24, > 0.
+    gamma_f, gamma_g, gamma_a, gamma_b : learning rates of eqs 13 and 24, > 0 (``gamma_a >= 0``:
+        0 switches the integral term ``u_a`` off, beyond the paper).
     alpha, beta : fixed super-twisting gains (FSTC); mu : sign gains (FSMC).
     g_hat0 : the initial G-hat (every rule of g_ij starts at g_hat0[i][j], so G-hat(x) = g_hat0).
     f_inputs, g_inputs : state indices feeding the F-hat and G-hat rule bases (default: the whole
@@ -56,6 +61,20 @@ class ControllerConfig:
     theta_bound : projection of every theta onto ``[-theta_bound, theta_bound]`` (None = off).
     u_max : saturation of each u_j to ``[-u_max, u_max]`` (None = off).
     dead_zone : adaptation stops while ``|s_i| < dead_zone`` (0 = off).
+    phi : boundary layer of z per output (beyond the paper): ``z_i`` integrates
+        ``sat(s_i / phi_i)``; 0 = ``sign(s_i)`` as published; None = 0 for every output (see
+        :func:`~fmu_controller.reaching.z_integrand`).
+    g_floor : projection of the G-hat consequents after each step of eq. 13 (beyond the paper):
+        every rule's square block stays row-diagonally dominant with margin ``g_floor`` and keeps
+        the sign of G-hat(0)'s diagonal, so ``sigma_min(G-hat) >= g_floor / sqrt(p)``; 0 = off
+        (see :mod:`fmu_controller.projection`).
+    velocity : where the controller's ``x'`` comes from (beyond the paper, ``n = 2`` only):
+        ``"measured"`` (as published), ``"levant"`` (Levant's robust exact differentiator of the
+        measured ``x``, Lipschitz constant ``diff_lipschitz``) or ``"lowpass"`` (the measured
+        ``x'`` through a first-order low-pass of time constant ``vel_tau``); see
+        :mod:`fmu_controller.differentiator`.
+    diff_lipschitz : ``L > 0`` of the differentiator, a bound of ``|x''|`` (1/s^2 units of x).
+    vel_tau : time constant (s) of the velocity low-pass, > 0.
     on_invalid : ``"raise"`` (a non-finite measurement raises ValueError) or ``"hold"`` (the step
         returns the last u and leaves the state untouched).
     """
@@ -90,6 +109,11 @@ class ControllerConfig:
     theta_bound: float | None = None
     u_max: float | None = None
     dead_zone: float = 0.0
+    phi: tuple | None = None
+    g_floor: float = 0.0
+    velocity: str = "measured"
+    diff_lipschitz: float = 50.0
+    vel_tau: float = 0.01
     on_invalid: str = "raise"
 
     def __post_init__(self) -> None:
@@ -98,6 +122,11 @@ class ControllerConfig:
     @property
     def f_input_indices(self) -> tuple:
         return tuple(range(self.n * self.p)) if self.f_inputs is None else tuple(self.f_inputs)
+
+    @property
+    def phi_values(self) -> tuple:
+        """``phi`` with None read as 0 for every output."""
+        return (0.0,) * self.p if self.phi is None else tuple(float(v) for v in self.phi)
 
     @property
     def g_input_indices(self) -> tuple:
@@ -180,9 +209,44 @@ def paper_config(name: str = "IT2-AFSTC") -> ControllerConfig:
 
     ``name`` is one of ``IT2-AFSTC``, ``FSTC``, ``FSMC``, ``FSTC-high``, ``FSMC-high``.
     Table 1's "gamma(1), gamma(2)" are gamma_f; its second "alpha_1" row is alpha_2 = 3.
+
+    Beyond the paper, ``name`` may also be one of :data:`PRESET_NAMES` (issue 13): IT2-AFSTC with
+    the options of this project, sized by these rules for another plant (``lambda``, the
+    Table 1 rates and the rest of the controller unchanged):
+
+    ``IT2-AFSTC-smooth`` (tracks like IT2-AFSTC, control as smooth as FSTC's)
+        * ``s_radius_i = lambda_min * e_band``: the gain systems resolve the sign of ``s`` at the
+          error band to hold (``e_band = 0.01`` rad here, ``lambda_min = 5``: 0.05). The paper's
+          universe 1 cannot tell the sign of ``s`` at ``|s| ~ 0.05`` and limit-cycles.
+        * ``phi_i = 20 s_radius_i`` (1.0): wider than the steady-state excursion of ``s``, so
+          ``z`` integrates ``s / phi`` (a PI action) rather than a triangle wave of ``sign(s)``.
+        * ``gamma_a`` at 1/4 of Table 1: the integral gain settles instead of growing.
+        * ``velocity = "lowpass"``, ``vel_tau = 1 / (16 lambda_max)`` rounded (0.01 s): the
+          cut-off (16 Hz) is 15x the sliding-surface bandwidth ``lambda_max / 2 pi`` (1 Hz), so
+          the lag is negligible for the loop, and above the 10 Hz of the chattering index, where
+          it removes the sampled noise.
+    ``IT2-AFSTC-smooth-noise`` (for a velocity noise of about 1e-3 rad/s std)
+        * as ``-smooth``, with ``gamma_a = 0`` (no integral term: the integrator only feeds the
+          noise's low frequencies to ``u``) and ``gamma_b`` at 1/4 of Table 1: the learned
+          ``b_i`` settle about 4x lower, and the noise passed to ``u`` scales with
+          ``b_i / s_radius_i``. For a noise of std ``sigma_v``, scale ``gamma_b`` by about
+          ``2.5e-4 / sigma_v`` (capped at 1).
+    ``IT2-AFSTC-robust-G`` (for a poor initial G-hat)
+        * as ``-smooth`` without the low-pass (the measured velocity), with ``gamma_g`` 1000x
+          Table 1's, so G-hat moves from a wrong guess within seconds (eq. 13 unchanged), and
+          the projection ``g_floor = 0.5``: below the smallest ``|G_ii|`` the plant can have
+          (here ``M^-1`` has diagonal entries >= 1 over the masses of section 5.2, >= 0.67 over
+          the widened-uncertainty campaign's), so the
+          floor never excludes the true input gains' scale while ``sigma_min(G-hat) >=
+          g_floor / sqrt(p)`` keeps ``G-hat^-1`` bounded. Measured: bounded from 0.05x to 100x
+          the paper's G-hat(0) on the paper's plant, but the fast G-hat learning loses 7 of the
+          30 draws of the widened-uncertainty campaign and amplifies velocity noise: use it for
+          a poor guess on a plant whose uncertainty is the paper's, with a clean velocity.
     """
     if name == "IT2-AFSTC":
         return ControllerConfig()
+    if name in PRESET_NAMES:
+        return _preset(name)
     if name in ("FSTC", "FSTC-high"):
         high = name.endswith("high")
         return ControllerConfig(
@@ -197,7 +261,22 @@ def paper_config(name: str = "IT2-AFSTC") -> ControllerConfig:
             gamma_f=(220.0, 227.0), gamma_g=((0.005, 0.002), (0.001, 0.003)),
             mu=(5.0, 7.0) if high else (2.5, 2.2),
         )
-    raise ValueError(f"name: expected one of {PAPER_RUN_NAMES}, got {name!r}")
+    raise ValueError(f"name: expected one of {PAPER_RUN_NAMES + PRESET_NAMES}, got {name!r}")
+
+
+def _preset(name: str) -> ControllerConfig:
+    """The presets of :data:`PRESET_NAMES` (sizing rules in :func:`paper_config`)."""
+    base = ControllerConfig()
+    smooth = base.replace(
+        name=name, s_radius=(0.05, 0.05), phi=(1.0, 1.0),
+        gamma_a=tuple(g / 4 for g in base.gamma_a), velocity="lowpass", vel_tau=0.01)
+    if name == "IT2-AFSTC-smooth":
+        return smooth
+    if name == "IT2-AFSTC-smooth-noise":
+        return smooth.replace(gamma_a=(0.0, 0.0), gamma_b=tuple(g / 4 for g in base.gamma_b))
+    return smooth.replace(  # IT2-AFSTC-robust-G
+        velocity="measured", g_floor=0.5,
+        gamma_g=tuple(tuple(1000.0 * g for g in row) for row in base.gamma_g))
 
 
 def _validate(c: ControllerConfig) -> None:
@@ -251,7 +330,9 @@ def _validate(c: ControllerConfig) -> None:
     matrix("gamma_g", True)
     # the gains of the other reaching laws are not used, so not checked against p
     if c.reaching == "fuzzy_super_twisting":
-        vector("gamma_a", c.p, True)
+        vector("gamma_a", c.p, True, strict=False)
+        if c.phi is not None:
+            vector("phi", c.p, True, strict=False)
         vector("gamma_b", c.p, True)
     elif c.reaching == "super_twisting":
         vector("alpha", c.p, True, strict=False)
@@ -273,6 +354,22 @@ def _validate(c: ControllerConfig) -> None:
         fail("leakage", "a number >= 0")
     if not (math.isfinite(c.dead_zone) and c.dead_zone >= 0):
         fail("dead_zone", "a number >= 0")
+    if c.reaching == "super_twisting" and c.phi is not None:
+        vector("phi", c.p, True, strict=False)
+    if not (isinstance(c.g_floor, int | float) and math.isfinite(c.g_floor) and c.g_floor >= 0):
+        fail("g_floor", "a number >= 0")
+    if c.g_floor > 0 and any(c.g_hat0[i][i] == 0 for i in range(c.p)):
+        raise ValueError(f"g_floor: a projection keeping the sign of G-hat's diagonal needs a "
+                         f"non-zero diagonal of g_hat0, got g_hat0={c.g_hat0!r}")
+    if c.velocity not in VELOCITY_SOURCES:
+        fail("velocity", f"one of {VELOCITY_SOURCES}")
+    if c.velocity != "measured" and c.n != 2:
+        raise ValueError(f"velocity: {c.velocity!r} estimates x' from x and needs n = 2, "
+                         f"got n={c.n}")
+    for fld in ("diff_lipschitz", "vel_tau"):
+        v = getattr(c, fld)
+        if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+            fail(fld, "a number > 0")
     for fld in ("theta_bound", "u_max"):
         v = getattr(c, fld)
         if v is not None and not (math.isfinite(v) and v > 0):

@@ -13,7 +13,7 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
-from .experiments import run_paper_in_process, study_options
+from .experiments import BEYOND_PAPER_RUNS, PAPER_RUNS, run_paper_in_process, study_options
 from .paper_fmu import run_paper_through_fmus
 
 __all__ = ["add_paper_parser", "add_paper_subcommand"]
@@ -22,9 +22,13 @@ __all__ = ["add_paper_parser", "add_paper_subcommand"]
 def _run_through_fmus(args: argparse.Namespace) -> dict[str, Any]:
     return run_paper_through_fmus(
         args.out, t_end=args.t_end, ss_start=args.ss_start, fmu_dir=args.fmu_dir,
-        algorithm=args.algorithm, figures=not args.no_figures,
+        algorithm=args.algorithm, figures=not args.no_figures, runs=_runs(args),
         progress=None if args.quiet else print, native=args.native,
     )
+
+
+def _runs(args: argparse.Namespace):
+    return PAPER_RUNS + BEYOND_PAPER_RUNS if getattr(args, "presets", False) else PAPER_RUNS
 
 
 def _cmd_paper(args: argparse.Namespace, fmu_handler: Callable | None) -> int:
@@ -41,7 +45,7 @@ def _cmd_paper(args: argparse.Namespace, fmu_handler: Callable | None) -> int:
         return 2
     if getattr(args, "in_process", False):
         res = run_paper_in_process(
-            args.out, t_end=args.t_end, ss_start=args.ss_start,
+            args.out, t_end=args.t_end, ss_start=args.ss_start, runs=_runs(args),
             figures=not args.no_figures, progress=None if args.quiet else print,
         )
     else:
@@ -49,6 +53,9 @@ def _cmd_paper(args: argparse.Namespace, fmu_handler: Callable | None) -> int:
     for text, holds, detail in res["claims"]:
         if not args.quiet:
             print(f"[{'ok' if holds else 'FAIL'}] {text}: {detail}")
+    for text, holds, detail in res.get("preset_claims", ()):
+        if not args.quiet:
+            print(f"[beyond the paper: {'ok' if holds else 'MISSED'}] {text}: {detail}")
     if not args.quiet:
         print(f"report: {res['report']}")
     failed = [n for n, m in res["metrics"].items() if m["status"] != "ok"]
@@ -61,7 +68,8 @@ def add_paper_parser(subparsers, fmu_handler: Callable | None = None):
     """Add ``paper`` to an ``argparse`` subparsers object.
 
     ``cosim paper [--out DIR] [--in-process | --native] [--t-end 20] [--ss-start 5]
-    [--fmu-dir DIR] [--algorithm gauss-seidel|jacobi] [--no-figures] [--quiet]``: through the
+    [--fmu-dir DIR] [--algorithm gauss-seidel|jacobi] [--presets] [--no-figures]
+    [--quiet]``: through the
     FMUs by default (:func:`cosim.study.paper_fmu.run_paper_through_fmus`, building missing or
     stale FMUs), through the native FMUs with ``--native``, in-process with ``--in-process``
     (:func:`run_paper_in_process`). ``fmu_handler(args) ->
@@ -82,6 +90,9 @@ def add_paper_parser(subparsers, fmu_handler: Callable | None = None):
     p.add_argument("--t-end", type=float, default=20.0, help="run length (s), default 20")
     p.add_argument("--ss-start", type=float, default=None,
                    help="steady-state window start (s), default min(5, t_end / 4)")
+    p.add_argument("--presets", action="store_true",
+                   help="also run this project's presets beyond the paper (IT2-AFSTC-smooth, "
+                        "-smooth-noise, -robust-G), reported apart from the paper's runs")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true")
 
