@@ -106,6 +106,8 @@ def check_supported(c: ControllerConfig) -> None:
             continue
         default = f.default if f.default is not dataclasses.MISSING else (
             f.default_factory() if f.default_factory is not dataclasses.MISSING else None)
+        if f.name == "phi" and not any(c.phi_values):
+            continue  # phi = 0 for every output is the published sign(s) law
         if getattr(c, f.name) != default:
             raise ValueError(f"{f.name}: the native controllers do not implement this option; "
                              f"supported: its default {default!r} only, got "

@@ -351,11 +351,22 @@ def test_unknown_option_refused():
 
     @dataclasses.dataclass(frozen=True)
     class Extended(ControllerConfig):
-        phi: float = 0.0
+        future_option: float = 0.0
 
     render_controller_config(Extended())
-    with pytest.raises(ValueError, match="phi: the native controllers do not implement"):
-        check_supported(Extended(phi=0.1))
+    with pytest.raises(ValueError, match="future_option: the native controllers do not "
+                                         "implement"):
+        check_supported(Extended(future_option=0.1))
+
+
+def test_options_beyond_the_paper_are_refused_by_name():
+    """The options of issue 13 are numpy-only for now: the native build names each one."""
+    base = paper_config("IT2-AFSTC")
+    render_controller_config(base.replace(phi=(0.0, 0.0)))  # the published law: accepted
+    for field, value in (("phi", (1.0, 1.0)), ("g_floor", 0.5), ("velocity", "lowpass")):
+        with pytest.raises(ValueError, match=f"{field}: the native controllers do not "
+                                             "implement"):
+            check_supported(base.replace(**{field: value}))
 
 
 def test_type1_ignores_type_reduction():

@@ -20,6 +20,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from fmu_export.build import STANDARD_FMUS as _BUILD_TABLE
+
 from .spec import PAPER_FMUS, CampaignError, CampaignSpec, RunSpec, is_fmu_name
 
 __all__ = ["SYSTEM_PARAMS", "SystemTemplate", "resolve_system", "validate_names", "validate_runs"]
@@ -32,8 +34,9 @@ def _find_build_script() -> Path | None:
     return None
 
 
-#: The FMUs ``build_fmus.py`` builds (the only names a campaign may build when missing).
-STANDARD_FMUS = ("IT2AFSTC", "FSTC", "FSMC", "TwoLinkArm", "Reference")
+#: The FMUs ``build_fmus.py`` builds (the only names a campaign may build when missing): the
+#: build's own table, so a standard FMU added there (the presets) is known here too.
+STANDARD_FMUS = tuple(_BUILD_TABLE)
 
 
 def _ensure_fmus(fmu_dir: Path, names: Iterable[str], build: bool = True) -> dict[str, Path]:
