@@ -5,7 +5,7 @@ The C controllers (``fmu_controller/c/``) are fixed-size: the structure of a
 the number and shape of the sets, the type reduction, the reaching law and the options) becomes
 compile-time constants, so every array of the controller's state has a fixed size and the state
 holds no pointers. The values a user tunes (``lambda``, ``gamma_*``, ``alpha``/``beta``/``mu``,
-``G_hat0``, the universes) are not baked in: they arrive as FMI parameters.
+``G_hat0``, the universes' radii and centres) are not baked in: they arrive as FMI parameters.
 
 Structures the C code does not implement are refused with a ValueError naming the field and the
 supported values (:data:`SUPPORTED`).
@@ -48,8 +48,8 @@ _MAX_RULES = 6561
 _KNOWN_FIELDS = frozenset((
     "name", "reaching", "fuzzy", "n", "p", "k", "lam", "gamma_f", "gamma_g", "gamma_a",
     "gamma_b", "alpha", "beta", "mu", "g_hat0", "f_inputs", "g_inputs", "state_radius",
-    "s_radius", "n_sets", "mf", "fou", "t1_width", "type_reduction", "leakage", "theta_bound",
-    "u_max", "dead_zone", "on_invalid"))
+    "s_radius", "state_centre", "s_centre", "n_sets", "mf", "fou", "t1_width",
+    "type_reduction", "leakage", "theta_bound", "u_max", "dead_zone", "on_invalid"))
 _REACHING = {"fuzzy_super_twisting": 1, "super_twisting": 2, "sign": 3}
 _MF = {"gauss_std": 1, "gauss_mean": 2, "triangular": 3}
 _TYPE_REDUCTION = {"km": 1, "nt": 2, "bmm": 3, "ekm": 4, "eiasc": 5, "exhaustive": 6}

@@ -62,7 +62,8 @@ def flat_params(c: ControllerConfig) -> list[float]:
     g0 = [float(x) for row in c.g_hat0 for x in row]
     return (_vec(c.lam, p) + _vec(c.gamma_f, p) + gg + _vec(c.gamma_a, p) + _vec(c.gamma_b, p)
             + _vec(c.alpha, p) + _vec(c.beta, p) + _vec(c.mu, p) + g0
-            + _vec(c.state_radius, c.n * p) + _vec(c.s_radius, p))
+            + _vec(c.state_radius, c.n * p) + _vec(c.s_radius, p)
+            + _vec(c.state_centre or (), c.n * p) + _vec(c.s_centre or (), p))
 
 
 def _arr(values) -> ctypes.Array:

@@ -291,11 +291,13 @@ ControllerStatus controller_step(Controller *c, double t, const double x[CTL_NP]
 #endif
     }
 
-    /* the fuzzy bank at [x, s / s_radius] (eqs 3, 4, 6, 21) */
+    /* the fuzzy bank at [x - c, (s - c_s) / s_radius] (eqs 3, 4, 6, 21), in numpy's order:
+     * xi - ci, (si - ci) * (1 / ri); with zero centres bit-identical to [x, s / s_radius]
+     * (x - 0.0 == x, -0.0 included), the universes [-r, r] of the paper */
     for (i = 0; i < CTL_NP; ++i)
-        v[i] = x[i];
+        v[i] = x[i] - c->params.state_centre[i];
     for (i = 0; i < CTL_P; ++i)
-        v[CTL_NP + i] = s[i] * c->inv_s_radius[i];
+        v[CTL_NP + i] = (s[i] - c->params.s_centre[i]) * c->inv_s_radius[i];
     if (bank_evaluate(&c->bank, v, c->theta_next, c->y_next, c->xi, &clipped) != 0) {
         failure->index = -1;
         failure->value = 0.0;

@@ -28,6 +28,8 @@ typedef struct {
     double g_hat0[CTL_P * CTL_K];
     double state_radius[CTL_NP];
     double s_radius[CTL_P];
+    double state_centre[CTL_NP];   /* universe centres c (0: the paper's [-r, r]) */
+    double s_centre[CTL_P];
 } ControllerParams;
 
 typedef enum {

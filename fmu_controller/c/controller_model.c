@@ -1,9 +1,17 @@
 /* controller_model.c - the controller FMUs' model file (fmu_export/c/model.h): maps the FMI
  * variables of the pythonfmu controller FMU of the same name (fmu_slaves.py, ControllerSlave)
  * onto the native controller (controller.h). Behaviour as the Python slave:
- *  - model_initialize checks every parameter (ControllerSlave._config_from_parameters, then
- *    the ControllerConfig validation: the same ranges in the same order), MODEL_ERROR naming
- *    the variable and the value;
+ *  - model_initialize checks every parameter (sample_period first, as
+ *    ControllerSlave._initialize, then ControllerSlave._config_from_parameters and the
+ *    ControllerConfig validation: the same ranges in the same order), MODEL_ERROR naming the
+ *    variable and the value;
+ *  - the universe centres (q_centre/dq_centre or state_centre, s_centre) move the fuzzy
+ *    inputs as the numpy controller does: the bank sees x - c and (s - c_s) / r_s;
+ *  - the first step whose host communication step differs from sample_period by more than
+ *    1e-6 sample_period logs the Python slave's warning once (ControllerSlave._check_period:
+ *    status warning, category logStatusWarning, also on stderr; the message without the
+ *    "<class> instance '<name>': " prefix, which the glue's logger adds as the instance name,
+ *    as for every message of the native FMUs);
  *  - model_do_step reads the inputs, refuses a non-finite one (MODEL_DISCARD naming it; the
  *    learned parameters untouched), steps the controller at the (snapped) t and writes u, s, e,
  *    gain_a, gain_b, sigma_min_G and clipped_count (ControllerSlave._step).
@@ -20,8 +28,15 @@
 #error "controller_config.h has no FMI interface: render it with an interface"
 #endif
 
+/* ControllerSlave._check_period's tolerance, relative to sample_period */
+#define SAMPLE_PERIOD_TOLERANCE 1e-6
+
 typedef struct {
     Controller ctl;
+    double t0;             /* the start time (the grid origin of ControllerSlave.grid_time) */
+    double h0;             /* the first step size the model saw (0: none yet) */
+    double sample_period;  /* the parameter, checked at initialization */
+    int period_warned;     /* ControllerSlave._period_warned */
 } ControllerModel;
 
 static const int X_INDEX[CTL_NP] = CTL_X_INDEX;
@@ -181,6 +196,17 @@ static int parameters_from_values(const ModelValues *v, ControllerParams *p,
         return 1;
     (void)i;
 #endif
+    /* the centres (finite; ControllerSlave._centre_names order: the state, then s) */
+#if CTL_RANGES_ARM
+    if (read_parameters(v, R_q_centre, CTL_P, NEED_FINITE, p->state_centre, logger) ||
+        read_parameters(v, R_dq_centre, CTL_P, NEED_FINITE, p->state_centre + CTL_P, logger))
+        return 1;
+#else
+    if (read_parameters(v, R_state_centre, CTL_NP, NEED_FINITE, p->state_centre, logger))
+        return 1;
+#endif
+    if (read_parameters(v, R_s_centre, CTL_P, NEED_FINITE, p->s_centre, logger))
+        return 1;
     return check_positive_rates(v, p, logger);
 }
 
@@ -191,25 +217,56 @@ ModelStatus model_initialize(void *data, ModelValues *values, double start_time,
 {
     ControllerModel *m = (ControllerModel *)data;
     ControllerParams params;
-    (void)start_time;
-    if (parameters_from_values(values, &params, logger))
+    if (read_parameter(values, R_sample_period, NEED_POSITIVE, &m->sample_period, logger) ||
+        parameters_from_values(values, &params, logger))
         return MODEL_ERROR;
     controller_init(&m->ctl, &params);
+    m->t0 = start_time;
+    m->h0 = 0.0;
+    m->period_warned = 0;
     return MODEL_OK;
+}
+
+/* ControllerSlave._check_period: warn once when the host's step is not sample_period. */
+static void check_period(ControllerModel *m, double host_h, const ModelLogger *logger)
+{
+    char a[40], b[40];
+    if (m->period_warned || fabs(host_h - m->sample_period) <=
+                                SAMPLE_PERIOD_TOLERANCE * m->sample_period)
+        return;
+    m->period_warned = 1;
+    format_real(a, sizeof a, host_h);
+    format_real(b, sizeof b, m->sample_period);
+    model_warn(logger, "the communication step %s s differs from sample_period = %s s; the "
+               "control law runs at the communication step (with fmpy's simulate_fmu pass "
+               "output_interval=%s)", a, b, b);
+}
+
+/* ControllerSlave.grid_time(t, h): t as the grid point t0 + k h0 it stands for (the glue
+ * snaps a step only when both of its ends are grid points; the Python slave's controller
+ * snaps its t alone, so this model does it again for a step that ends off the grid). */
+static double grid_time(ControllerModel *m, double t, double h)
+{
+    double k;
+    if (!(m->h0 > 0.0))
+        m->h0 = h;
+    k = floor((t - m->t0) / m->h0 + 0.5);
+    if (k >= 0.0 && fabs(t - (m->t0 + k * m->h0)) <= MODEL_GRID_TOLERANCE * m->h0)
+        return m->t0 + k * m->h0;
+    return t;
 }
 
 /* ControllerSlave._step */
 ModelStatus model_do_step(void *data, ModelValues *values, double t, double h,
-                          const ModelLogger *logger)
+                          double host_h, const ModelLogger *logger)
 {
     ControllerModel *m = (ControllerModel *)data;
     Controller *c = &m->ctl;
-    double x[CTL_NP], ref[CTL_N_REF];
-    char a[40], b[40];
+    double x[CTL_NP], ref[CTL_N_REF], tg;
+    char a[40], b[40], g[40];
     ControllerFailure failure = {0, 0.0};
     ControllerStatus st;
     int i;
-    (void)h;
     for (i = 0; i < CTL_NP; ++i)
         x[i] = values->real[X_INDEX[i]];
     for (i = 0; i < CTL_N_REF; ++i)
@@ -224,15 +281,18 @@ ModelStatus model_do_step(void *data, ModelValues *values, double t, double h,
             return MODEL_DISCARD;
         }
     }
-    st = controller_step(c, t, x, ref, &failure);
+    check_period(m, host_h, logger);
+    tg = grid_time(m, t, h);
+    st = controller_step(c, tg, x, ref, &failure);
     format_real(a, sizeof a, t);
     switch (st) {
     case CTL_OK:
         break;
     case CTL_BAD_TIME:
         format_real(b, sizeof b, failure.value);
+        format_real(g, sizeof g, tg);
         model_log(logger, MODEL_DISCARD, "t = %s: controller step failed: t: expected t >= %s "
-                  "(the last step), got %s", a, b, a);
+                  "(the last step), got %s", a, b, g);
         return MODEL_DISCARD;
     case CTL_BAD_CONTROL:
         format_real(b, sizeof b, failure.value);

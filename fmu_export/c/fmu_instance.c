@@ -51,7 +51,7 @@ static const char *category_name(ModelStatus status)
     }
 }
 
-static void emit(FmuInstance *inst, ModelStatus status, const char *message)
+static void emit(FmuInstance *inst, ModelStatus status, const char *message, int to_stderr)
 {
     const unsigned int all = 1u << 4;
     if (inst->capture && status >= MODEL_DISCARD && inst->g.failure[0] == '\0') {
@@ -62,7 +62,7 @@ static void emit(FmuInstance *inst, ModelStatus status, const char *message)
         && ((inst->logging_on && (inst->categories & (category_bit(status) | all)))
             || status >= MODEL_ERROR))
         inst->host_log(inst->host_env, inst->name, status, category_name(status), message);
-    if (status >= MODEL_DISCARD)
+    if (status >= MODEL_DISCARD || to_stderr)
         fprintf(stderr, "%s '%s': %s\n", MODEL_IDENTIFIER, inst->name ? inst->name : "?",
                 message);
 }
@@ -71,7 +71,7 @@ static void vlog(FmuInstance *inst, ModelStatus status, const char *fmt, va_list
 {
     char message[FMU_MESSAGE_CAPACITY];
     vsnprintf(message, sizeof message, fmt, ap);
-    emit(inst, status, message);
+    emit(inst, status, message, 0);
 }
 
 void fmu_log(FmuInstance *inst, ModelStatus status, const char *fmt, ...)
@@ -82,11 +82,11 @@ void fmu_log(FmuInstance *inst, ModelStatus status, const char *fmt, ...)
     va_end(ap);
 }
 
-/* The ModelLogger handed to the model: routes to emit(). */
+/* The ModelLogger handed to the model: routes to emit() (model_warn: on stderr too). */
 static void model_sink(void *env, ModelStatus status, const char *category, const char *message)
 {
-    (void)category;
-    emit((FmuInstance *)env, status, message);
+    emit((FmuInstance *)env, status, message,
+         category != NULL && strcmp(category, MODEL_CATEGORY_STDERR) == 0);
 }
 
 static void silent_sink(void *env, ModelStatus status, const char *category, const char *message)
@@ -299,7 +299,7 @@ static int grid_index(const FmuInstance *inst, double t, double *k)
     x = (t - t0) / h0;
     if (!(x > -0.5 && x < 9.0e15)) return 0;
     kr = floor(x + 0.5);
-    if (fabs(t - (t0 + kr * h0)) > FMU_GRID_TOLERANCE * h0) return 0;
+    if (fabs(t - (t0 + kr * h0)) > MODEL_GRID_TOLERANCE * h0) return 0;
     *k = kr;
     return 1;
 }
@@ -345,7 +345,7 @@ ModelStatus fmu_do_step(FmuInstance *inst, const char *fn, double t, double h)
     logger.log = model_sink;
     logger.env = inst;
     inst->capture = 1;
-    st = model_do_step(inst->data, &inst->values, ts, hs, &logger);
+    st = model_do_step(inst->data, &inst->values, ts, hs, h, &logger);
     inst->capture = 0;
     if (st == MODEL_DISCARD) {
         inst->g.failed = 1;

@@ -130,11 +130,9 @@ ModelStatus fmu_deserialize(FmuInstance *inst, const char *fn, const unsigned ch
 /* The step interval [t, t + h] on the host's grid (exposed for the tests of the glue). */
 void fmu_snap_interval(FmuInstance *inst, double t, double h, double *ts, double *hs);
 
-/* Relative tolerance of the grid snap: a time within FMU_GRID_TOLERANCE * h0 of t0 + k h0 is
- * taken as that grid point (h0: the host's first step size), and a step between two grid
- * points as a whole number of h0. 1e-6 rather than the pythonfmu FMUs' 1e-9: a host that
- * accumulates its clock (t += h, as ecos does) is more than 1e-9 h off k h after 7981 steps
- * of 1 ms and 3.4e-9 h off after 20 s (measured); a real change of the step is far above. */
-#define FMU_GRID_TOLERANCE 1e-6
+/* The grid snap: a time within MODEL_GRID_TOLERANCE * h0 of t0 + k h0 is taken as that grid
+ * point (h0: the host's first step size), and a step between two grid points as a whole
+ * number of h0 (FmiAdapter.grid_interval); the tolerance MODEL_GRID_TOLERANCE and why it is
+ * 1e-3: model.h. */
 
 #endif /* FMU_EXPORT_FMU_INSTANCE_H */

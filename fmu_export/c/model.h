@@ -87,6 +87,27 @@ void model_log(const ModelLogger *logger, ModelStatus status, const char *fmt, .
 #endif
     ;
 
+/* A warning the user sees even with logging off, as the pythonfmu slaves' FmiAdapter.warn:
+ * status MODEL_WARNING (category logStatusWarning) to the host's logger and on stderr. It is
+ * handed to ModelLogger.log with the category MODEL_CATEGORY_STDERR. */
+#define MODEL_CATEGORY_STDERR "stderr"
+void model_warn(const ModelLogger *logger, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 2, 3)))
+#endif
+    ;
+
+/* Grid snapping, the one rule of the glue and the models (and of the pythonfmu FMUs,
+ * FmiAdapter._grid_index / GRID_SLACK): a host time t stands for the grid point t0 + k h0,
+ * k = round((t - t0) / h0) >= 0 (h0: the host's first step size), when it is within
+ * MODEL_GRID_TOLERANCE h0 of it; further off, the host has left the grid and t is used as
+ * given. 1e-3, the pythonfmu FMUs' value, rather than the 1e-6 the native glue had: a host
+ * that accumulates its clock in floats (t += h, as ecos does) drifts by about n^2 eps h
+ * after n steps, 1.1e-6 h after 1e5 steps (100 s at 1 ms), beyond 1e-6 h, and under 1e-3 h
+ * for two million steps; the same tolerance in both kinds keeps their times identical
+ * under every host, and a real change of the step to a non-multiple is far above 1e-3 h. */
+#define MODEL_GRID_TOLERANCE 1e-3
+
 /* ---- implemented by each model file ------------------------------------------------ */
 
 /* Bytes of the model's state block. */
@@ -98,10 +119,11 @@ size_t model_data_size(void);
 ModelStatus model_initialize(void *data, ModelValues *values, double start_time,
                              const ModelLogger *logger);
 
-/* One communication step [t, t + h] (t and h already snapped to the host's grid by the glue):
- * read inputs from `values`, advance, write outputs. MODEL_DISCARD on a non-finite input or a
- * failed computation (the glue latches the failure). */
-ModelStatus model_do_step(void *data, ModelValues *values, double t, double h,
+/* One communication step [t, t + h] (t and h already snapped to the host's grid by the glue;
+ * host_h: the step size exactly as the host gave it): read inputs from `values`, advance,
+ * write outputs. MODEL_DISCARD on a non-finite input or a failed computation (the glue
+ * latches the failure). */
+ModelStatus model_do_step(void *data, ModelValues *values, double t, double h, double host_h,
                           const ModelLogger *logger);
 
 #endif /* FMU_EXPORT_MODEL_H */

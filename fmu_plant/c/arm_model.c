@@ -96,7 +96,7 @@ ModelStatus model_initialize(void *data, ModelValues *values, double start_time,
     return MODEL_OK;
 }
 
-ModelStatus model_do_step(void *data, ModelValues *values, double t, double h,
+ModelStatus model_do_step(void *data, ModelValues *values, double t, double h, double host_h,
                           const ModelLogger *logger)
 {
     ArmData *d = (ArmData *)data;
@@ -105,6 +105,7 @@ ModelStatus model_do_step(void *data, ModelValues *values, double t, double h,
     double x[4];
     long n;
     int i;
+    (void)host_h;
     if (!isfinite(u1) || !isfinite(u2)) {
         arm_format_real(a, sizeof a, t);
         arm_format_real(b, sizeof b, isfinite(u1) ? u2 : u1);

@@ -11,7 +11,6 @@
 #include "reference.h"
 
 #define REF_P R_amplitude_LEN
-#define REF_GRID_TOLERANCE 1e-6 /* FMU_GRID_TOLERANCE of the glue */
 
 typedef struct {
     double t0;
@@ -63,15 +62,16 @@ ModelStatus model_initialize(void *data, ModelValues *values, double start_time,
     return MODEL_OK;
 }
 
-ModelStatus model_do_step(void *data, ModelValues *values, double t, double h,
+ModelStatus model_do_step(void *data, ModelValues *values, double t, double h, double host_h,
                           const ModelLogger *logger)
 {
     ReferenceData *d = (ReferenceData *)data;
     double end = t + h, k;
     (void)logger;
+    (void)host_h;
     if (!(d->h0 > 0.0)) d->h0 = h;
     k = floor((end - d->t0) / d->h0 + 0.5);
-    if (k >= 0.0 && fabs(end - (d->t0 + k * d->h0)) <= REF_GRID_TOLERANCE * d->h0)
+    if (k >= 0.0 && fabs(end - (d->t0 + k * d->h0)) <= MODEL_GRID_TOLERANCE * d->h0)
         end = d->t0 + k * d->h0;
     publish(d, values, end);
     return MODEL_OK;

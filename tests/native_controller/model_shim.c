@@ -43,6 +43,16 @@ void model_log(const ModelLogger *logger, ModelStatus status, const char *fmt, .
                 message);
 }
 
+void model_warn(const ModelLogger *logger, const char *fmt, ...)
+{
+    char message[1024];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(message, sizeof message, fmt, ap);
+    va_end(ap);
+    logger->log(logger->env, MODEL_WARNING, MODEL_CATEGORY_STDERR, message);
+}
+
 SHIM_EXPORT size_t mshim_values_size(void)
 {
     return sizeof(ModelValues);
@@ -105,5 +115,5 @@ SHIM_EXPORT int mshim_do_step(void *data, ModelValues *v, double t, double h, ch
     buf[0] = '\0';
     logger.log = capture_log;
     logger.env = &c;
-    return (int)model_do_step(data, v, t, h, &logger);
+    return (int)model_do_step(data, v, t, h, h, &logger);
 }
