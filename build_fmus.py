@@ -58,7 +58,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.native:
             from fmu_export.native_build import main_native
 
-            paths = main_native(args.out, args.only, args.fmi, args.config, args.name)
+            paths = main_native(args.out, args.only, args.fmi, args.config, args.name,
+                                reference=not args.no_reference)
         elif args.config:
             config = load_toml(args.config)
             name = args.name or config.get("fmu", {}).get("name")

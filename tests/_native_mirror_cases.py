@@ -5,7 +5,12 @@ and 3.0 ones) runs the same open-loop inputs with non-zero universe centres at a
 communication step of twice sample_period; u, s and the gains of the native FMUs equal the
 pythonfmu FMU's within 1e-12 relative per step, and each FMU logs the sample_period warning
 exactly once, with status warning, category logStatusWarning and the same text (the pythonfmu
-message has the prefix ``IT2AFSTC instance '<name>': ``). Prints ``ok`` at the end.
+message has the prefix ``IT2AFSTC instance '<name>': ``).
+
+``reference PYTHONFMU NATIVE...``: fmpy's simulate_fmu of the reference FMU of a TOML
+controller, pythonfmu and native, over 2 s at 1 ms: every output equal at every point.
+
+Each case prints ``ok`` at the end.
 """
 
 from __future__ import annotations
@@ -111,6 +116,24 @@ def case_agree(python_fmu: str, *native: str) -> None:
     moved = max(abs(v) for v in ref_rows[-1][:2])
     assert moved > 0.0
     print(f"max relative difference {worst:.3g} over {STEPS} steps")
+    print("ok")
+
+
+def case_reference(python_fmu: str, *native: str) -> None:
+    from fmpy import simulate_fmu
+
+    def sim(path: str):
+        return simulate_fmu(path, stop_time=2.0, output_interval=1e-3)
+
+    ref = sim(python_fmu)
+    outs = [n for n in ref.dtype.names if n != "time"]
+    assert len(outs) >= 4 and len(ref) == 2001, (outs, len(ref))
+    for path in native:
+        got = sim(path)
+        assert list(got.dtype.names) == list(ref.dtype.names), path
+        for n in ref.dtype.names:
+            assert (got[n] == ref[n]).all(), (path, n)
+    print(f"{len(outs)} outputs equal at {len(ref)} points")
     print("ok")
 
 

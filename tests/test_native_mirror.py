@@ -241,3 +241,93 @@ def test_fmus_with_centres_and_another_step_agree():
     out = _run_case("agree", built_fmus() / "IT2AFSTC.fmu", nat / "native" / "IT2AFSTC.fmu",
                     nat / "native-fmi3" / "IT2AFSTC.fmu")
     assert "max relative difference" in out
+
+
+# --- the reference of a TOML controller (signal_reference_model.c) ---------------------------
+
+_SIGNAL_TOML = {
+    "fmu": {"variables": {"reference": [f"{'d' * o}r[{i}]" for o in range(4) for i in (1, 2)]}},
+    "controller": {"n": 3, "p": 2, "k": 2, "lam": [2.0, 3.0], "gamma_f": [20.0, 20.0],
+                   "gamma_g": [[0.001, 0.001], [0.001, 0.001]], "gamma_a": [200.0, 200.0],
+                   "gamma_b": [20.0, 20.0], "g_hat0": [[1.0, 0.0], [0.0, 1.0]],
+                   "state_radius": [1.0] * 6, "s_radius": [1.0, 1.0]},
+    "reference": {"offset": [-0.3, 0.25], "amplitude": [[0.2, -0.7], [1.5, 0.05]],
+                  "omega": [[1.0, 3.7], [0.4, 12.0]], "phase": [[0.0, 0.3], [-1.1, 2.0]],
+                  "step_height": [[0.1, -0.4], [2.0, 0.3]],
+                  "step_time": [[1.0, 0.35], [0.05, 0.9]],
+                  "step_rise": [[0.2, 0.05], [0.1, 0.5]]},
+}
+
+
+def build_signal_model(toml: dict, folder: Path) -> tuple[Path, list]:
+    """Compile signal_reference_model.c for the reference FMU of ``toml`` with the model shim
+    (its variable table from the pythonfmu GenericReference's model description)."""
+    import json
+    from xml.etree import ElementTree as ET
+
+    from _native_controller import CFLAGS, EXPORT_C, MODEL_SHIM, _native_variables
+
+    from fmu_export import native_build
+    from fmu_plant.fmu_slaves import GenericReference
+
+    cls = type("SigRef", (GenericReference,), {"fmu_config": json.dumps(toml)})
+    xml = ET.tostring(cls(instance_name="native-test").to_xml())
+    nv = _native_variables()
+    variables = nv.parse_variables(xml)
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "model_variables.h").write_text(nv.variables_header(variables, "SigRef", "{t}"))
+    (folder / "model_variables.c").write_text(nv.variables_source(variables))
+    (folder / "signal_reference_config.h").write_text(
+        native_build._signal_reference_header(toml, xml))
+    plant = ROOT / "fmu_plant" / "c"
+    lib = folder / "libsig.so"
+    cmd = ["gcc", *CFLAGS, "-shared", f"-I{folder}", f"-I{plant}", f"-I{EXPORT_C}",
+           str(plant / "signal_reference.c"), str(plant / "signal_reference_model.c"),
+           str(folder / "model_variables.c"), str(MODEL_SHIM), "-lm", "-o", str(lib)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    return lib, variables
+
+
+@pytest.fixture(scope="module")
+def signal_model(tmp_path_factory):
+    return build_signal_model(_SIGNAL_TOML, tmp_path_factory.mktemp("sig"))
+
+
+def test_signal_reference_equals_numpy(signal_model):
+    """signal_reference_model.c publishes SignalReference.values(t_(k+1)) bit for bit (libm's
+    sin, cos, tanh as Python's math), derivatives up to n = 3, sums of sinusoids and steps."""
+    from fmu_plant.reference import SignalReference
+
+    m = NativeModel(*signal_model)
+    names = _SIGNAL_TOML["fmu"]["variables"]["reference"]
+    sig = SignalReference(2, 3, **_SIGNAL_TOML["reference"])
+    assert m.initialize() == (MODEL_OK, "")
+    assert [m.get(nm) for nm in names] == sig.values(0.0)
+    h = 1e-2
+    for k in range(150):
+        assert m.do_step(k * h, h) == (MODEL_OK, "")
+        assert [m.get(nm) for nm in names] == sig.values((k + 1) * h), k
+    # parameters: a changed value is used; the Python slave's checks and messages
+    m.set("omega[2,2]", 5.0)
+    m.set("step_rise[1,2]", 0.3)
+    assert m.initialize(0.5)[0] == MODEL_OK
+    tab = {k: [list(r) for r in v] if isinstance(v[0], list) else list(v)
+           for k, v in _SIGNAL_TOML["reference"].items()}
+    tab["omega"][1][1], tab["step_rise"][0][1] = 5.0, 0.3
+    sig = SignalReference(2, 3, **tab)
+    assert m.do_step(0.5, 0.25) == (MODEL_OK, "")
+    assert [m.get(nm) for nm in names] == sig.values(0.75)
+    m.set("phase[1,2]", math.nan)
+    st, msg = m.initialize()
+    assert st == MODEL_ERROR and "initialization failed: parameter phase[1,2] = nan is not " \
+                                 "finite" in msg
+    m.set("phase[1,2]", 0.3)
+    m.set("step_rise[2,1]", 0.0)
+    st, msg = m.initialize()
+    assert st == MODEL_ERROR
+    assert msg.strip() == ("initialization failed: parameters rejected: step_rise: expected "
+                           "values > 0, got ((0.2, 0.3), (0.0, 0.5))")
+    m.set("offset[2]", -math.inf)
+    st, msg = m.initialize()
+    assert st == MODEL_ERROR and "parameter offset[2] = -inf is not finite" in msg
