@@ -10,6 +10,10 @@ message has the prefix ``IT2AFSTC instance '<name>': ``).
 ``reference PYTHONFMU NATIVE...``: fmpy's simulate_fmu of the reference FMU of a TOML
 controller, pythonfmu and native, over 2 s at 1 ms: every output equal at every point.
 
+``snap FMU...``: the Reference FMU (either kind) stepped at times 5e-4 h off the grid
+publishes x_d at the grid point t0 + (k + 1) h (snapped: within 1e-3 h), at 2e-3 h off it
+publishes x_d(t + h) as given (not snapped).
+
 Each case prints ``ok`` at the end.
 """
 
@@ -127,13 +131,36 @@ def case_reference(python_fmu: str, *native: str) -> None:
 
     ref = sim(python_fmu)
     outs = [n for n in ref.dtype.names if n != "time"]
-    assert len(outs) >= 4 and len(ref) == 2001, (outs, len(ref))
+    assert len(outs) >= 3 and len(ref) == 2001, (outs, len(ref))
     for path in native:
         got = sim(path)
         assert list(got.dtype.names) == list(ref.dtype.names), path
         for n in ref.dtype.names:
             assert (got[n] == ref[n]).all(), (path, n)
     print(f"{len(outs)} outputs equal at {len(ref)} points")
+    print("ok")
+
+
+def case_snap(*fmus: str) -> None:
+    sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parent))
+    from _native_glue_cases import Unit
+
+    from fmu_plant.reference import SinusoidReference
+
+    ref = SinusoidReference()
+    names = [f"{b}[{i}]" for b in ("q_ref", "dq_ref", "ddq_ref") for i in (1, 2)]
+    h = 1e-3
+    for path in fmus:
+        for off, snapped in ((5e-4, True), (-5e-4, True), (2e-3, False)):
+            u = Unit(path, "snap")
+            u.init()
+            u.step(0.0, h)  # the first step fixes h0
+            for k in range(1, 40):
+                t = k * h + off * h
+                u.step(t, h)
+                want = ref.values((k + 1) * h if snapped else t + h)
+                assert u.get_real(names) == want, (path, off, k)
+            u.close()
     print("ok")
 
 

@@ -202,14 +202,23 @@ def test_fmpy_validate(native: Path, name: str, version: int) -> None:
 
 
 def test_config_build(tmp_path: Path) -> None:
-    """``--native --config``: the example TOML's controller, same variables as pythonfmu's."""
+    """``--native --config``: the example TOML's controller and its reference
+    <Name>Reference (signal_reference_model.c), same variables as pythonfmu's; the reference
+    publishes the pythonfmu reference's values bit for bit under fmpy (FMI 2.0 and 3.0)."""
     proc = _build(["--native", "--config", str(EXAMPLE_TOML), "--name", GENERIC_NAME,
                    "--fmi", "2,3", "--out", str(tmp_path)])
     assert proc.returncode == 0, proc.stderr
-    py = _read_md(built_fmus() / f"{GENERIC_NAME}.fmu")
-    _compare_fmi2(py, _read_md(fmu(tmp_path, GENERIC_NAME, 2)))
-    _compare_fmi3(py, _read_md(fmu(tmp_path, GENERIC_NAME, 3)))
+    for name in (GENERIC_NAME, f"{GENERIC_NAME}Reference"):
+        py = _read_md(built_fmus() / f"{name}.fmu")
+        _compare_fmi2(py, _read_md(fmu(tmp_path, name, 2)))
+        _compare_fmi3(py, _read_md(fmu(tmp_path, name, 3)))
     run_case("state", fmu(tmp_path, GENERIC_NAME, 2))
+    ref = f"{GENERIC_NAME}Reference"
+    proc = subprocess.run([sys.executable, str(CASES.parent / "_native_mirror_cases.py"),
+                           "reference", str(built_fmus() / f"{ref}.fmu"),
+                           str(fmu(tmp_path, ref, 2)), str(fmu(tmp_path, ref, 3))], cwd=ROOT,
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0 and proc.stdout.strip().endswith("ok"), proc.stderr[-3000:]
 
 
 def test_config_build_refuses_bad_toml(tmp_path: Path) -> None:

@@ -222,6 +222,17 @@ def test_grid_tolerance_is_the_pythonfmu_one():
 
 # --- the built FMUs under fmpy ---------------------------------------------------------------
 
+def test_grid_snap_same_rule_in_both_kinds():
+    """Times 5e-4 h off the grid are snapped, 2e-3 h off are not: the pythonfmu Reference and
+    the native ones (FMI 2.0, 3.0) alike (the native glue used 1e-6 h before)."""
+    from _fmu_support import built_fmus
+    from _native_support import native_fmus
+
+    nat = native_fmus()
+    _run_case("snap", built_fmus() / "Reference.fmu", nat / "native" / "Reference.fmu",
+              nat / "native-fmi3" / "Reference.fmu")
+
+
 def _run_case(*args: str | Path) -> str:
     proc = subprocess.run([sys.executable, str(CASES), *map(str, args)], cwd=ROOT,
                           capture_output=True, text=True, timeout=600)

@@ -77,7 +77,7 @@ def test_native_study_equals_pythonfmu_and_in_process_studies(fmu_dir, tmp_path)
     # the native study ran the native FMUs: its SSPs hold them
     import io
 
-    with zipfile.ZipFile(tmp_path / "native" / "paper_IT2AFSTC.ssp") as z:
+    with zipfile.ZipFile(tmp_path / "native" / "paper_IT2-AFSTC.ssp") as z:
         fmu = z.read("resources/Controller.fmu")
     with zipfile.ZipFile(io.BytesIO(fmu)) as z:
         names = z.namelist()
