@@ -6,7 +6,9 @@ pythonfmu build into a temporary folder), then
 
 * its variable table becomes ``model_variables.h/.c`` (:mod:`fmu_export.native_variables`);
 * the C sources (the shared glue of ``fmu_export/c``, the model file and its code, for the
-  controllers the rendered ``controller_config.h``) are compiled with the machine's ``gcc``
+  controllers the rendered ``controller_config.h``, for the reference of a TOML controller,
+  ``<Name>Reference``, ``fmu_plant/c/signal_reference*.c`` and the rendered
+  ``signal_reference_config.h``) are compiled with the machine's ``gcc``
   (``-std=c99 -O2 -fPIC -shared``, hidden visibility except the FMI functions, libc and libm
   only) into ``binaries/linux64`` and cross-compiled with ``x86_64-w64-mingw32-gcc`` (static
   libgcc, no PE timestamp) into ``binaries/win64`` (FMI 3.0: ``x86_64-linux``,
