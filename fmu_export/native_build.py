@@ -6,7 +6,9 @@ pythonfmu build into a temporary folder), then
 
 * its variable table becomes ``model_variables.h/.c`` (:mod:`fmu_export.native_variables`);
 * the C sources (the shared glue of ``fmu_export/c``, the model file and its code, for the
-  controllers the rendered ``controller_config.h``) are compiled with the machine's ``gcc``
+  controllers the rendered ``controller_config.h``, for the reference of a TOML controller,
+  ``<Name>Reference``, ``fmu_plant/c/signal_reference*.c`` and the rendered
+  ``signal_reference_config.h``) are compiled with the machine's ``gcc``
   (``-std=c99 -O2 -fPIC -shared``, hidden visibility except the FMI functions, libc and libm
   only) into ``binaries/linux64`` and cross-compiled with ``x86_64-w64-mingw32-gcc`` (static
   libgcc, no PE timestamp) into ``binaries/win64`` (FMI 3.0: ``x86_64-linux``,
@@ -114,20 +116,22 @@ def output_path(out: str | Path, name: str, fmi_version: int) -> Path:
 _CHILD = """
 import json, sys
 sys.path.insert(0, {root!r})
-try:
-    from fmu_export.build import build_fmu
-except ImportError:
-    from build_fmus import build_fmu
+from fmu_export.build import STANDARD_FMUS, build_fmu
 jobs = json.loads({jobs!r})
-for name, config in jobs:
-    build_fmu(name, {out!r}, config=config)
+for job in jobs:
+    name, config = job[0], job[1]
+    if len(job) > 2 and job[2]:  # the reference of a TOML controller (build_config_fmus)
+        build_fmu(name, {out!r}, cls="GenericReference", packages=STANDARD_FMUS["Reference"][1],
+                  module="fmu_plant.fmu_slaves", config=config)
+    else:
+        build_fmu(name, {out!r}, config=config)
 """
 
 
-def _pythonfmu_descriptions(jobs: Sequence[tuple[str, dict[str, Any] | None]],
-                            timeout: float = 600.0) -> dict[str, bytes]:
-    """The modelDescription.xml of the pythonfmu FMU of each (name, config), built in a child
-    process into a temporary folder (a process that loaded a pythonfmu FMU cannot build)."""
+def _pythonfmu_descriptions(jobs: Sequence[tuple], timeout: float = 600.0) -> dict[str, bytes]:
+    """The modelDescription.xml of the pythonfmu FMU of each (name, config[, reference]),
+    built in a child process into a temporary folder (a process that loaded a pythonfmu FMU
+    cannot build); ``reference`` true: the ``GenericReference`` of the TOML ``config``."""
     with tempfile.TemporaryDirectory(prefix="native_contract_") as td:
         code = _CHILD.format(root=str(ROOT), out=td, jobs=json.dumps(list(jobs)))
         proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
@@ -137,7 +141,7 @@ def _pythonfmu_descriptions(jobs: Sequence[tuple[str, dict[str, Any] | None]],
             raise ValueError("building the pythonfmu FMU (the model-description contract) "
                              f"failed: {lines[-1] if lines else proc.returncode}")
         out = {}
-        for name, _ in jobs:
+        for name, *_ in jobs:
             with zipfile.ZipFile(Path(td) / f"{name}.fmu") as z:
                 out[name] = z.read("modelDescription.xml")
         return out
@@ -145,7 +149,15 @@ def _pythonfmu_descriptions(jobs: Sequence[tuple[str, dict[str, Any] | None]],
 
 # ----------------------------------------------------------------------------- the sources
 
-def _model_files(name: str, config: dict[str, Any] | None) -> list[Path]:
+#: The C files of a TOML controller's reference FMU <Name>Reference (GenericReference).
+SIGNAL_REFERENCE_FILES = ("fmu_plant/c/signal_reference.h", "fmu_plant/c/signal_reference.c",
+                          "fmu_plant/c/signal_reference_model.c")
+
+
+def _model_files(name: str, config: dict[str, Any] | None,
+                 reference: bool = False) -> list[Path]:
+    if reference:
+        return [ROOT / f for f in SIGNAL_REFERENCE_FILES]
     if config is not None or name in _CONTROLLERS:
         from fmu_controller import native_config
 
@@ -175,8 +187,44 @@ def _controller_header(name: str, config: dict[str, Any] | None) -> str:
     return native_config.render_controller_config(cfg, iface)
 
 
+def _signal_reference_header(config: dict[str, Any], model_description: bytes) -> str:
+    """``signal_reference_config.h`` of the reference FMU of a TOML controller: p, n, the
+    sinusoids and steps per channel (as GenericReference reads the TOML's [reference]
+    table) and the index macros of its outputs (their FMI names come from the TOML)."""
+    from fmu_plant.fmu_slaves import GenericReference, reference_names
+
+    cls = type("NativeReference", (GenericReference,), {"fmu_config": json.dumps(config)})
+    _, sig = cls._config(cls.__new__(cls))
+    names = reference_names(config)[0]
+    variables = {v.name: v for v in parse_variables(model_description)}
+    for nm in names:
+        if nm not in variables:
+            raise ValueError(f"the reference contract has no output {nm!r}")
+    index = ", ".join(f"R_{_mangle(nm)}" for nm in names)
+    return "\n".join([
+        "/* signal_reference_config.h - generated by fmu_export/native_build.py; do not edit.",
+        " * The structure of the reference of a TOML controller (GenericReference). */",
+        "#ifndef FMU_PLANT_SIGNAL_REFERENCE_CONFIG_H",
+        "#define FMU_PLANT_SIGNAL_REFERENCE_CONFIG_H",
+        f"#define SIG_P {sig.p}",
+        f"#define SIG_N {sig.n}",
+        f"#define SIG_SINES {sig.sines}",
+        f"#define SIG_STEPS {sig.steps}",
+        f"#define SIG_OUT_INDEX {{{index}}}",
+        "#endif /* FMU_PLANT_SIGNAL_REFERENCE_CONFIG_H */",
+        ""])
+
+
+def _mangle(name: str) -> str:
+    """The C index-macro stem of an FMI name, as ``fmu_export.native_variables`` makes it."""
+    import re
+
+    return re.sub(r"[^A-Za-z0-9_]", "_", name).rstrip("_")
+
+
 def native_sources(name: str, model_description: bytes, fmi_version: int,
-                   config: dict[str, Any] | None = None) -> tuple[dict[str, bytes], str]:
+                   config: dict[str, Any] | None = None,
+                   reference: bool = False) -> tuple[dict[str, bytes], str]:
     """The files of ``sources/`` (name -> bytes) and the source SHA-256.
 
     The hash covers the glue, the model's files, the rendered configuration, the contract
@@ -185,14 +233,17 @@ def native_sources(name: str, model_description: bytes, fmi_version: int,
     """
     files: dict[str, bytes] = {}
     for f in [*(_C / g for g in _GLUE), _C / f"fmi{fmi_version}_glue.c",
-              *_model_files(name, config)]:
+              *_model_files(name, config, reference)]:
         if f.name in files:
             raise ValueError(f"two source files named {f.name}")
         files[f.name] = f.read_bytes()
-    if config is not None or name in _CONTROLLERS:
+    if reference:
+        files["signal_reference_config.h"] = _signal_reference_header(
+            config, model_description).encode()
+    elif config is not None or name in _CONTROLLERS:
         files["controller_config.h"] = _controller_header(name, config).encode()
     h = hashlib.sha256()
-    h.update(f"{name}\0fmi{fmi_version}\0".encode())
+    h.update(f"{name}\0fmi{fmi_version}\0{'reference' if reference else ''}\0".encode())
     h.update(json.dumps(config, sort_keys=True).encode() + b"\0")
     h.update(_contract_bytes(model_description) + b"\0")
     h.update(Path(__file__).read_bytes() + b"\0")
@@ -412,10 +463,10 @@ def _check_name(name: str) -> None:
 
 
 def _build_from_contract(name: str, model_description: bytes, out: Path, fmi_version: int,
-                         config: dict[str, Any] | None) -> Path:
+                         config: dict[str, Any] | None, reference: bool = False) -> Path:
     if fmi_version not in FMI_VERSIONS:
         raise ValueError(f"fmi_version must be one of {FMI_VERSIONS}, got {fmi_version!r}")
-    files, digest = native_sources(name, model_description, fmi_version, config)
+    files, digest = native_sources(name, model_description, fmi_version, config, reference)
     guid = "{" + str(uuid.UUID(digest[:32])) + "}"
     entries: dict[str, bytes] = {f"sources/{f}": data for f, data in files.items()}
     compilers = []
@@ -477,8 +528,11 @@ def build_native_all(out: str | Path = "dist", only: Sequence[str] | None = None
 
 
 def main_native(out: str, only: Sequence[str] | None, fmi: str, config_file: str | None,
-                name: str | None) -> list[Path]:
-    """``build_fmus.py --native ...``: the FMUs built (ValueError/OSError on bad input)."""
+                name: str | None, reference: bool = True) -> list[Path]:
+    """``build_fmus.py --native ...``: the FMUs built (ValueError/OSError on bad input).
+
+    With ``config_file``: the controller ``<name>`` and (``reference``, as the pythonfmu
+    build) its reference ``<name>Reference`` (signal_reference_model.c), per FMI version."""
     versions = parse_fmi_versions(fmi)
     if config_file:
         import tomllib
@@ -489,7 +543,12 @@ def main_native(out: str, only: Sequence[str] | None, fmi: str, config_file: str
         if not name:
             raise ValueError("--native --config needs --name (or [fmu] name = ... in the TOML)")
         _check_name(name)
-        md = _pythonfmu_descriptions([(name, config)])[name]
-        return [_build_from_contract(name, md, Path(out), v, config) for v in versions]
+        if reference:
+            _check_name(f"{name}Reference")
+        jobs = [(name, config, False)] + ([(f"{name}Reference", config, True)] if reference
+                                          else [])
+        mds = _pythonfmu_descriptions(jobs)
+        return [_build_from_contract(n, mds[n], Path(out), v, config, ref)
+                for n, _, ref in jobs for v in versions]
     return build_native_all(out, only, versions)
 
