@@ -8,14 +8,10 @@ take pytest down.
 
 from __future__ import annotations
 
-import atexit
 import functools
 import json
-import os
-import shutil
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -28,16 +24,16 @@ GENERIC_NAME = "PendulumIT2AFSTC"
 
 @functools.cache
 def built_fmus() -> Path:
-    """Build every standard FMU and the example generic one once; return the folder."""
-    out = Path(tempfile.mkdtemp(prefix="fmu_tests_"))
-    atexit.register(shutil.rmtree, out, True)
-    env = dict(os.environ)
-    subprocess.run([sys.executable, str(ROOT / "build_fmus.py"), "--out", str(out)],
-                   check=True, cwd=ROOT, env=env, capture_output=True, text=True)
-    subprocess.run([sys.executable, str(ROOT / "build_fmus.py"), "--out", str(out),
-                    "--config", str(EXAMPLE_TOML), "--name", GENERIC_NAME],
-                   check=True, cwd=ROOT, env=env, capture_output=True, text=True)
-    return out
+    """Build every standard FMU and the example generic one once (shared by the test
+    processes, see ``_build_cache``); return the folder."""
+    from _build_cache import shared_build
+
+    def build(out: Path) -> None:
+        for extra in ([], ["--config", str(EXAMPLE_TOML), "--name", GENERIC_NAME]):
+            subprocess.run([sys.executable, str(ROOT / "build_fmus.py"), "--out", str(out),
+                            *extra], check=True, cwd=ROOT, capture_output=True, text=True)
+
+    return shared_build("pythonfmu", build)
 
 
 def run_scenario(name: str, *args: str, timeout: float = 300.0,

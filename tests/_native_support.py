@@ -10,13 +10,11 @@ each FMU's model description (fmpy's reader), so nothing here is specific to the
 
 from __future__ import annotations
 
-import atexit
 import functools
 import os
 import shutil
 import subprocess
 import sys
-import tempfile
 import zipfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -77,9 +75,9 @@ def native_fmus() -> Path:
     given = os.environ.get("NATIVE_FMUS_DIR")
     if given:
         return Path(given)
-    out = Path(tempfile.mkdtemp(prefix="native_fmus_"))
-    atexit.register(shutil.rmtree, out, True)
-    return build_native(out)
+    from _build_cache import shared_build
+
+    return shared_build("native", build_native)
 
 
 def compile_host(dest: Path, target: str = "linux64", sanitize: bool = False,
