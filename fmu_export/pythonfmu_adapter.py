@@ -7,11 +7,16 @@ module holds everything that is about pythonfmu and nothing about the models:
   pythonfmu and rendered by :func:`~fmu_export.model_description.render_model_description`
   (the ``to_xml`` override: a complete ``modelDescription.xml`` with a GUID fixed by the build);
 * error containment (DESIGN.md section 4): a Python exception escaping a callback becomes
-  fmi2Error in the export library (``fmu_export/c/fmi2_python_slave.c``), after which a host
-  stops the simulation, so setters store without raising, getters
-  never raise, :meth:`FmiAdapter.do_step` validates and catches everything, logs a message naming
-  the variable and the value through the FMI logger *and* on stderr, latches the failure and
-  returns False (fmi2Discard) now and at every later step;
+  fmi2Error in the export library (``fmu_export/c/fmi2_python_slave.c``), which logs its
+  message through the FMI logger and on stderr and leaves the instance usable. A call the
+  host should not have made (a value reference of another type or unknown, a set or doStep
+  FMI forbids in the current state, a step size that is not > 0, bytes or a state that are not
+  a state of this FMU) raises :class:`FmiCallError` *before anything changes*: fmi2Error, the
+  instance unchanged and healthy (nothing latched). A model failure (a bad input or parameter
+  value, a failing computation) is a discard: :meth:`FmiAdapter.do_step` validates and
+  catches everything, logs a message naming the variable and the value through the FMI
+  logger *and* on stderr, latches the failure and returns False (fmi2Discard) now and at
+  every later step;
 * real FMU state: :meth:`FmiAdapter._get_fmu_state` / :meth:`FmiAdapter._set_fmu_state` save
   and restore every variable and the model's internal state (learned parameters, integrators)
   as a deep, JSON-safe copy (pythonfmu's default keeps a reference to live objects and saves
@@ -40,6 +45,7 @@ from .model_description import _TYPES, UNIT_DEFINITIONS, Var, render_model_descr
 __all__ = [
     "UNIT_DEFINITIONS",
     "FmiAdapter",
+    "FmiCallError",
     "FmuFailure",
     "Var",
     "check_finite",
@@ -50,6 +56,15 @@ __all__ = [
 
 class FmuFailure(Exception):
     """A problem the slave reports to the host as fmi2Discard (message names variable and value)."""
+
+
+class FmiCallError(Exception):
+    """A call FMI does not allow (wrong or unknown value reference, a call in the wrong state,
+    a state that is not one of this FMU): the export library returns fmi2Error and logs the
+    message (one line, no traceback: ``fmi_call_error``); the instance is left unchanged."""
+
+    #: read by the export library: an expected refusal, reported without a traceback
+    fmi_call_error: ClassVar[bool] = True
 
 
 def check_finite(name: str, value: float) -> float:
@@ -257,19 +272,10 @@ class FmiAdapter(Fmi2Slave):
         )
 
     def _store(self, spec: Var, value: Any) -> None:
-        """Setter body: store the coerced value; never raises (errors surface in do_step)."""
+        """Setter body: store the coerced value; never raises for a value (a bad one surfaces
+        in do_step); :class:`FmiCallError` for a set FMI forbids (see _check_settable)."""
+        self._check_settable(spec)
         try:
-            if (
-                spec.causality == "parameter"
-                and spec.variability == "fixed"
-                and self.phase == "running"
-            ):
-                self.log(
-                    f"{self.instance_name}: parameter {spec.name} is fixed; setting it to "
-                    f"{value!r} after initialization is ignored",
-                    Fmi2Status.warning,
-                )
-                return
             self.v[spec.name] = spec.coerce(value)
             if spec.causality == "parameter" and self.phase != "running":
                 self._safe_initial_outputs()
@@ -283,53 +289,56 @@ class FmiAdapter(Fmi2Slave):
             pass
 
     # ------------------------------------------------------------------ robust get/set
-    def _lookup(self, vr: int, type_name: str) -> Var | None:
-        var = self.vars.get(vr)
-        if var is None or type(var).__name__ != type_name:
-            what = "no variable" if var is None else \
-                f"{self.specs[vr].name}, a {self.specs[vr].type}"
-            # a host error, not a model failure: logged with status error, never latched
-            # (pythonfmu 0.7.0 maps a Python exception to fmi2Fatal and frees the instance,
-            # so the call itself returns fmi2OK with the type's default value)
-            self._note_error(f"value reference {vr} is not a {type_name} variable ({what}); "
-                             "the call is ignored")
-            return None
-        return self.specs[vr]
+    def _wrong_reference(self, vr: Any, type_name: str) -> FmiCallError:
+        """The error for a value reference that is not one of a ``type_name`` variable."""
+        def a(type_: str) -> str:
+            return f"an {type_}" if type_[0] in "AEIOU" else f"a {type_}"
 
-    def _get(self, vrs: list[int], type_name: str, default: Any) -> list[Any]:
+        n = len(self.specs)
+        if isinstance(vr, int) and 0 <= vr < n:
+            spec = self.specs[vr]
+            what = f"it is {spec.name}, {a(spec.type)}"
+        else:
+            what = f"this FMU has value references 0 to {n - 1} only"
+        return FmiCallError(f"value reference {vr!r} is not {a(type_name)} variable ({what}); "
+                            "nothing was read or written")
+
+    def _get(self, vrs: list[int], type_name: str) -> list[Any]:
         names, v = self._names[type_name], self.v
         try:
-            return [v[names[vr]] for vr in vrs]
-        except (IndexError, KeyError, TypeError):  # an unknown reference: the checked path
-            return self._get_checked(vrs, type_name, default)
+            if min(vrs, default=0) >= 0:  # a negative index would wrap around
+                return [v[names[vr]] for vr in vrs]
+        except (IndexError, KeyError, TypeError):  # a wrong reference: the checked path
+            pass
+        return self._get_checked(vrs, type_name)
 
-    def _get_checked(self, vrs: list[int], type_name: str, default: Any) -> list[Any]:
-        out = []
-        v = self.v
+    def _get_checked(self, vrs: list[int], type_name: str) -> list[Any]:
+        """Values of ``vrs``; :class:`FmiCallError` at the first that is not a
+        ``type_name`` variable."""
         specs = self.specs
         nspecs = len(specs)
+        out = []
         for vr in vrs:
-            if 0 <= vr < nspecs and specs[vr].type == type_name:
-                out.append(v[specs[vr].name])
-            else:
-                self._lookup(vr, type_name)
-                out.append(default)
+            if not (isinstance(vr, int) and 0 <= vr < nspecs and specs[vr].type == type_name):
+                raise self._wrong_reference(vr, type_name)
+            out.append(self.v[specs[vr].name])
         return out
 
     def get_real(self, vrs: list[int]) -> list[float]:  # noqa: D102 - pythonfmu API
-        return self._get(vrs, "Real", float("nan"))
+        return self._get(vrs, "Real")
 
     def get_integer(self, vrs: list[int]) -> list[int]:  # noqa: D102
-        return self._get(vrs, "Integer", 0)
+        return self._get(vrs, "Integer")
 
     def get_boolean(self, vrs: list[int]) -> list[bool]:  # noqa: D102
-        return self._get(vrs, "Boolean", False)
+        return self._get(vrs, "Boolean")
 
     def get_string(self, vrs: list[int]) -> list[str]:  # noqa: D102
-        return self._get(vrs, "String", "")
+        return self._get(vrs, "String")
 
     def _set(self, vrs: list[int], values: list[Any], type_name: str) -> None:
-        if type_name == "Real" and self._inputs["Real"].issuperset(vrs):
+        if type_name == "Real" and self.phase != "terminated" and \
+                self._inputs["Real"].issuperset(vrs):
             names, v = self._names["Real"], self.v
             try:  # the common case: the host sets inputs
                 for vr, value in zip(vrs, values):
@@ -340,23 +349,42 @@ class FmiAdapter(Fmi2Slave):
         self._set_checked(vrs, values, type_name)
 
     def _set_checked(self, vrs: list[int], values: list[Any], type_name: str) -> None:
+        """Check every reference first (:class:`FmiCallError`, nothing stored), then store."""
         specs = self.specs
         nspecs = len(specs)
+        if self.phase == "terminated":
+            raise FmiCallError(f"setting {type_name} variables after fmi2Terminate is not "
+                               "allowed (only fmi2Get*, fmi2Reset or fmi2FreeInstance may "
+                               "follow); nothing was written")
+        for vr in vrs:
+            if not (isinstance(vr, int) and 0 <= vr < nspecs and specs[vr].type == type_name):
+                raise self._wrong_reference(vr, type_name)
+            self._check_settable(specs[vr])
         for vr, value in zip(vrs, values):
-            if 0 <= vr < nspecs and specs[vr].type == type_name:
-                spec = specs[vr]
-                if spec.causality == "input":
-                    self.v[spec.name] = spec.coerce(value)
-                elif spec.causality == "parameter":
-                    self._store(spec, value)
-                else:
-                    self.log(
-                        f"{self.instance_name}: {spec.name} is an {spec.causality}; "
-                        f"setting it to {value!r} is ignored",
-                        Fmi2Status.warning,
-                    )
+            spec = specs[vr]
+            if spec.causality == "input":
+                self.v[spec.name] = spec.coerce(value)
+            elif spec.causality == "parameter":
+                self._store(spec, value)
             else:
-                self._lookup(vr, type_name)
+                self.log(
+                    f"{self.instance_name}: {spec.name} is an {spec.causality}; "
+                    f"setting it to {value!r} is ignored",
+                    Fmi2Status.warning,
+                )
+
+    def _check_settable(self, spec: Var) -> None:
+        """:class:`FmiCallError` for a set FMI forbids once the model runs (FMI 2.0 CS state
+        machine: after initialization only inputs and tunable parameters may be set)."""
+        if self.phase != "running" or spec.causality == "input":
+            return
+        if spec.causality != "parameter":
+            raise FmiCallError(f"{spec.name} is an {spec.causality}; setting it after "
+                               "initialization is not allowed (only inputs and tunable "
+                               "parameters); nothing was written")
+        if spec.variability == "fixed":
+            raise FmiCallError(f"parameter {spec.name} is fixed; setting it after "
+                               "initialization is not allowed; nothing was written")
 
     def set_real(self, vrs: list[int], values: list[float]) -> None:  # noqa: D102
         self._set(vrs, values, "Real")
@@ -371,18 +399,6 @@ class FmiAdapter(Fmi2Slave):
         self._set(vrs, values, "String")
 
     # ------------------------------------------------------------------ failure handling
-    def _note_error(self, message: str) -> None:
-        """Log a refused call with status error and on stderr; the instance stays healthy."""
-        text = f"{type(self).__name__} instance '{self.instance_name}': {message}"
-        try:
-            self.log(text, Fmi2Status.error)
-        except Exception:  # noqa: BLE001
-            pass
-        try:
-            print(text, file=sys.stderr, flush=True)
-        except Exception:  # noqa: BLE001
-            pass
-
     def _note_failure(self, message: str) -> None:
         """Latch a failure (first message wins), log it with status discard and on stderr."""
         text = f"{type(self).__name__} instance '{self.instance_name}': {message}"
@@ -430,20 +446,25 @@ class FmiAdapter(Fmi2Slave):
         self.phase = "running"
 
     def do_step(self, current_time: float, step_size: float) -> bool:
-        """One communication step; False (fmi2Discard) on any problem, latched."""
+        """One communication step; False (fmi2Discard) on a model failure, latched.
+
+        A call FMI does not allow (after fmi2Terminate, before fmi2ExitInitializationMode, a
+        step size that is not finite and > 0) raises :class:`FmiCallError` (fmi2Error) and
+        changes nothing."""
         if self.phase == "terminated":
-            self._note_error(f"doStep at t = {current_time!r} after fmi2Terminate is refused "
-                             "(only fmi2Reset or fmi2FreeInstance may follow)")
-            return False
+            raise FmiCallError(f"doStep at t = {current_time!r} after fmi2Terminate is not "
+                               "allowed (only fmi2Reset or fmi2FreeInstance may follow)")
+        if self.phase != "running":
+            raise FmiCallError(f"doStep at t = {current_time!r} before "
+                               "fmi2ExitInitializationMode is not allowed")
+        if not (math.isfinite(step_size) and step_size > 0.0):
+            raise FmiCallError(f"doStep at t = {current_time!r}: communication step size "
+                               f"{step_size!r} is out of range: must be finite and > 0")
         if self.failed is not None:
             self._note_failure(f"step at t = {current_time!r} refused: the instance failed earlier "
                                f"({self.failed})")
             return False
         try:
-            if self.phase != "running":
-                raise FmuFailure("doStep called before exitInitializationMode")
-            if not (math.isfinite(step_size) and step_size > 0.0):
-                raise FmuFailure(f"communication step size {step_size!r} must be finite and > 0")
             self._step(current_time, step_size)
             return True
         except FmuFailure as exc:
@@ -457,44 +478,41 @@ class FmiAdapter(Fmi2Slave):
 
     # ------------------------------------------------------------------ FMU state
     def _get_fmu_state(self) -> dict[str, Any]:
-        """Deep JSON-safe snapshot of all variables, life-cycle flags and the model state."""
-        try:
-            state = {
-                "v": dict(self.v),
-                "phase": self.phase,
-                "failed": self.failed,
-                "start_time": self.start_time,
-                "model": self._model_state(),
-            }
-            return json.loads(json.dumps(state))
-        except Exception as exc:  # noqa: BLE001
-            self._note_failure(f"getting the FMU state failed: {exc}")
-            return {"invalid": True}
+        """Deep JSON-safe snapshot of all variables, life-cycle flags and the model state
+        (an exception here is fmi2Error from the export library; nothing changes)."""
+        state = {
+            "v": dict(self.v),
+            "phase": self.phase,
+            "failed": self.failed,
+            "start_time": self.start_time,
+            "model": self._model_state(),
+        }
+        return json.loads(json.dumps(state))
 
     @staticmethod
     def _fmu_state_from_bytes(state: bytes) -> dict[str, Any]:
-        """Decode a serialized state; bytes that are not one give a marker that
-        :meth:`_set_fmu_state` refuses (pythonfmu 0.7.0 turns an exception here into
-        fmi2Fatal and frees the instance)."""
+        """Decode a serialized state; bytes that are not one raise :class:`FmiCallError`
+        (fmi2Error, no state created, the instance untouched)."""
         try:
             decoded = json.loads(bytes(state).decode("utf-8"))
-            if isinstance(decoded, dict) and "v" in decoded:
-                return decoded
-            reason = "not a state of this FMU"
         except Exception as exc:  # noqa: BLE001 - garbage bytes
-            reason = f"undecodable bytes ({type(exc).__name__})"
-        return {"invalid": True, "reason": reason}
+            raise FmiCallError(f"deserializing the FMU state refused: {len(state)} bytes that "
+                               f"are not a serialized state ({type(exc).__name__}: {exc})"
+                               ) from None
+        if not (isinstance(decoded, dict) and "v" in decoded):
+            raise FmiCallError("deserializing the FMU state refused: the bytes are JSON but "
+                               "not a state of this FMU")
+        return decoded
 
     def _set_fmu_state(self, state: dict[str, Any]) -> None:
         """Restore a snapshot of :meth:`_get_fmu_state` (copied: the stored one stays intact).
 
-        The state is checked completely before anything changes; an invalid state is logged
-        with status error and leaves the instance as it was (healthy, not latched)."""
+        The state is checked completely before anything changes; an invalid state raises
+        :class:`FmiCallError` (fmi2Error) and leaves the instance as it was (healthy, not
+        latched)."""
         if not isinstance(state, dict) or state.get("invalid") or "v" not in state:
-            reason = state.get("reason") if isinstance(state, dict) else None
-            self._note_error(f"setting the FMU state refused: {reason or 'not a state of this FMU'}"
-                             "; the instance keeps its state")
-            return
+            raise FmiCallError("setting the FMU state refused: not a state of this FMU; the "
+                               "instance keeps its state")
         backup = self._get_fmu_state()
         try:
             st = json.loads(json.dumps(state))
@@ -512,17 +530,16 @@ class FmiAdapter(Fmi2Slave):
             self._grid_last = (None, None)
             self._restore_model_state(st["model"])
         except Exception as exc:  # noqa: BLE001 - roll back to the state before the call
-            if backup.get("invalid") is None:
-                self.v.update(backup["v"])
-                self.phase, self.failed = backup["phase"], backup["failed"]
-                self.start_time = backup["start_time"]
-                self._grid_last = (None, None)
-                try:
-                    self._restore_model_state(backup["model"])
-                except Exception:  # noqa: BLE001
-                    pass
-            self._note_error(f"setting the FMU state refused: {exc}; the instance keeps its "
-                             "state")
+            self.v.update(backup["v"])
+            self.phase, self.failed = backup["phase"], backup["failed"]
+            self.start_time = backup["start_time"]
+            self._grid_last = (None, None)
+            try:
+                self._restore_model_state(backup["model"])
+            except Exception:  # noqa: BLE001
+                pass
+            raise FmiCallError(f"setting the FMU state refused: {exc}; the instance keeps its "
+                               "state") from None
 
     # ------------------------------------------------------------------ model description
     def to_xml(self, model_options: dict[str, str] | None = None) -> Element:

@@ -26,6 +26,7 @@ class Host:
     """One fmpy FMU2Slave instance with a capturing logger."""
 
     _extracted: dict[str, str] = {}
+    _by_instance: dict[str, Host] = {}
 
     def __init__(self, fmu_dir: str, name: str, instance: str = "inst", logging: bool = True):
         from fmpy import extract, read_model_description
@@ -48,9 +49,13 @@ class Host:
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.types = {v.name: v.type for v in self.md.modelVariables}
         self.messages: list[tuple[int, str, str]] = []
+        Host._by_instance[instance] = self
 
         def logger(env, inst, status, category, message):
-            self.messages.append((int(status), (category or b"").decode(),
+            # fmpy's logger proxy keeps one logger for the whole process (the last one
+            # added): a message goes to the host of the instance that logged it
+            host = Host._by_instance.get((inst or b"").decode(), self)
+            host.messages.append((int(status), (category or b"").decode(),
                                   (message or b"").decode()))
             if os.environ.get("FMU_SCENARIO_ECHO"):
                 print("LOG", int(status), (message or b"").decode(), file=sys.stderr)
@@ -644,34 +649,59 @@ def sc_harden(fmu_dir: str) -> None:
         except FMICallException as exc:
             return exc.status, None
 
-    # getters asked for value references of another type (and unknown ones)
+    def logged(h, fn, *a):
+        """(status, [(log status, message)]) of one call."""
+        n0 = len(h.messages)
+        st, _ = call(fn, *a)
+        return {"status": st, "messages": [m[2] for m in h.messages[n0:]],
+                "log_status": [m[0] for m in h.messages[n0:]]}
+
+    # getters and setters given value references of another type (and unknown ones)
     h = Host(fmu_dir, "IT2AFSTC", "getter")
     h.init()
     h.set_reals(ARM_X + ARM_REF, ctrl_inputs(0))
+    q1 = h.get_reals(["q[1]"])
     cases = {}
-    for label, fn, vr in (("int_of_real", h.fmu.getInteger, h.vr["u[1]"]),
-                          ("bool_of_real", h.fmu.getBoolean, h.vr["q[1]"]),
-                          ("real_of_int", h.fmu.getReal, h.vr["clipped_count"]),
-                          ("unknown_vr", h.fmu.getReal, 10_000)):
-        n0 = len(h.messages)
-        st, _ = call(fn, [vr])
-        cases[label] = {"status": st, "messages": [m[2] for m in h.messages[n0:]],
-                        "log_status": [m[0] for m in h.messages[n0:]]}
+    for label, fn, args in (
+            ("int_of_real", h.fmu.getInteger, ([h.vr["u[1]"]],)),
+            ("bool_of_real", h.fmu.getBoolean, ([h.vr["q[1]"]],)),
+            ("real_of_int", h.fmu.getReal, ([h.vr["clipped_count"]],)),
+            ("string_of_real", h.fmu.getString, ([h.vr["q[1]"]],)),
+            ("unknown_vr", h.fmu.getReal, ([h.vr["q[2]"], 10_000],)),
+            ("set_int_of_real", h.fmu.setInteger, ([h.vr["q[1]"]], [3])),
+            # the good first reference is not written either: checked before anything changes
+            ("set_real_unknown", h.fmu.setReal, ([h.vr["q[1]"], 10_000], [5.0, 1.0])),
+            ("set_output", h.fmu.setReal, ([h.vr["u[1]"]], [1.0])),
+            ("set_fixed", h.fmu.setReal, ([h.vr["lambda[1]"]], [2.0])),
+            ("step_zero", h.fmu.doStep, (0.0, 0.0)),
+            ("step_nan", h.fmu.doStep, (0.0, float("nan")))):
+        cases[label] = logged(h, fn, *args)
+    q1_after = h.get_reals(["q[1]"])
     steps = [h.step(k * H) for k in range(3)]
-    out["getter"] = {"cases": cases, "steps_after": steps, "u": h.get_reals(U)}
+    out["getter"] = {"cases": cases, "steps_after": steps, "u": h.get_reals(U),
+                     "q1_kept": q1 == q1_after}
     h.free()
-    # doStep after fmi2Terminate
-    h = Host(fmu_dir, "Reference", "term")
+    # doStep before fmi2ExitInitializationMode: refused, the instance then initialises and runs
+    h = Host(fmu_dir, "Reference", "early")
+    h.fmu.setupExperiment(startTime=0.0)
+    early = logged(h, h.fmu.doStep, 0.0, H)
+    h.fmu.enterInitializationMode()
+    h.fmu.exitInitializationMode()
+    out["before_init"] = {"early": early, "then": [h.step(0.0), h.step(H)]}
+    h.free()
+    # doStep and setters after fmi2Terminate (getters are allowed)
+    h = Host(fmu_dir, "TwoLinkArm", "term")
     h.init()
     st0 = h.step(0.0)
     h.fmu.terminate()
-    n0 = len(h.messages)
-    st1 = h.step(H)
-    out["after_terminate"] = {"before": st0, "after": st1,
-                              "messages": [m[2] for m in h.messages[n0:]],
-                              "log_status": [m[0] for m in h.messages[n0:]]}
+    out["after_terminate"] = {
+        "before": st0,
+        "step": logged(h, h.fmu.doStep, H, H),
+        "set": logged(h, h.fmu.setReal, [h.vr["u[1]"]], [1.0]),
+        "get": logged(h, h.fmu.getReal, [h.vr["q[1]"]])}
     h.fmu.fmi2FreeInstance(h.fmu.component)
-    # deserializing garbage, then setting that state: refused, the instance unchanged
+    # deserializing garbage, then states that decode but are not ours: refused, the instance
+    # unchanged
     a = Host(fmu_dir, "TwoLinkArm", "garbage")
     b = Host(fmu_dir, "TwoLinkArm", "twin")
     a.init()
@@ -680,16 +710,17 @@ def sc_harden(fmu_dir: str) -> None:
         for k in range(3):
             host.set_reals(U, [1.0, -0.5])
             host.step(k * H)
-    st_deser, state = call(a.fmu.deSerializeFMUstate, bytes(range(256)) * 3)
-    n0 = len(a.messages)
-    st_set = call(a.fmu.setFMUstate, state)[0] if state is not None else None
-    msgs = [m[2] for m in a.messages[n0:]]
+    garbage = logged(a, a.fmu.deSerializeFMUstate, bytes(range(256)) * 3)
+    not_state = logged(a, a.fmu.deSerializeFMUstate, b'{"a": 1}')
+    bad_phase = b'{"v": {}, "phase": "bogus", "failed": null, "start_time": 0, "model": null}'
+    st_deser, state = call(a.fmu.deSerializeFMUstate, bad_phase)
+    bad_set = logged(a, a.fmu.setFMUstate, state) if state is not None else None
     for host in (a, b):
         for k in range(3, 6):
             host.set_reals(U, [1.0, -0.5])
             host.step(k * H)
-    out["garbage_state"] = {"deserialize": st_deser, "set": st_set, "messages": msgs,
-                            "log_status": [m[0] for m in a.messages[n0:]],
+    out["garbage_state"] = {"deserialize": garbage, "not_state": not_state,
+                            "bad_phase_deserialize": st_deser, "bad_phase_set": bad_set,
                             "q_a": a.get_reals(ARM_X), "q_b": b.get_reals(ARM_X),
                             "step_after": a.step(6 * H)}
     a.free()

@@ -40,8 +40,11 @@
  * ------
  * Every Python exception is caught here: it becomes fmi2Error (fmi2Discard when do_step returns
  * False) and a message on the host's logger and on stderr naming the call, the exception and,
- * for a failing start, what was needed and which interpreter was found. A failed call leaves the
- * instance as it was. fmi2Instantiate returns NULL only after saying why.
+ * for a failing start, what was needed and which interpreter was found; the traceback goes to
+ * stderr, except for an exception whose class has a true attribute fmi_call_error (the
+ * adapter's FmiCallError: a call the slave refuses as FMI prescribes), reported as its message
+ * in one line. A failed call leaves the instance as it was and usable: nothing is latched here.
+ * fmi2Instantiate returns NULL only after saying why.
  *
  * No global mutable state: the function table, the slave object and the buffers live in the
  * instance, allocated through the host's allocateMemory when it gives one.
@@ -384,19 +387,46 @@ static void describe_sys(const PyApi *py, char *out, size_t n)
     }
 }
 
+/* Whether the exception's class says it is an expected refusal of a call (a true class
+ * attribute fmi_call_error, as the adapter's FmiCallError has): its message alone is the
+ * report, without type or traceback. GIL held; leaves no exception pending. */
+static int is_call_error(const PyApi *py, PyObj *type)
+{
+    PyObj *flag = type ? py->GetAttrString(type, "fmi_call_error") : NULL;
+    int yes = flag ? py->IsTrue(flag) == 1 : 0;
+    py->DecRef(flag);
+    py->ErrClear();
+    return yes;
+}
+
 /* The pending exception as "Type: message" (one line) and, when tb is given, its full
- * traceback. Clears the exception. GIL held. */
-static void take_exception(const PyApi *py, char *line, size_t n, char *tb, size_t tbn)
+ * traceback; for an expected refusal (is_call_error, then *expected = 1 when expected is
+ * given) the message alone and no traceback. Clears the exception. GIL held. */
+static void take_exception(const PyApi *py, char *line, size_t n, char *tb, size_t tbn,
+                           int *expected)
 {
     PyObj *type = NULL, *value = NULL, *trace = NULL;
     line[0] = '\0';
     if (tb && tbn) tb[0] = '\0';
+    if (expected) *expected = 0;
     if (!py->ErrOccurred()) {
         snprintf(line, n, "the call failed without a Python exception");
         return;
     }
     py->ErrFetch(&type, &value, &trace);
     py->ErrNormalize(&type, &value, &trace);
+    if (is_call_error(py, type)) {
+        if (expected) *expected = 1;
+        PyObj *s = value ? py->Str(value) : NULL;
+        const char *t = s ? py->UnicodeAsUTF8(s) : NULL;
+        snprintf(line, n, "%s", t ? t : "the call is not allowed");
+        py->DecRef(s);
+        py->ErrClear();
+        py->DecRef(type);
+        py->DecRef(value);
+        py->DecRef(trace);
+        return;
+    }
     PyObj *mod = py->ImportModule("traceback");
     const char *funcs[2] = {"format_exception_only", "format_exception"};
     char *outs[2] = {line, tb};
@@ -446,14 +476,17 @@ static void take_exception(const PyApi *py, char *line, size_t n, char *tb, size
     py->DecRef(trace);
 }
 
-/* Log the pending exception of a failed call (logger + stderr, with the traceback on stderr). */
+/* Log the pending exception of a failed call (logger + stderr, with the traceback on stderr;
+ * an expected refusal, is_call_error, as one line on both). */
 static void report_exception(Instance *in, const char *what)
 {
     char line[MSG_LEN / 2];
     char tb[MSG_LEN * 2];
-    take_exception(&in->py, line, sizeof line, tb, sizeof tb);
-    report(in->logger, in->env, in->name, fmi2Error, "logStatusError", 0, "%s failed: %s", what,
-           line);
+    int expected;
+    take_exception(&in->py, line, sizeof line, tb, sizeof tb, &expected);
+    report(in->logger, in->env, in->name, fmi2Error, "logStatusError", expected,
+           "%s failed: %s", what, line);
+    if (expected) return;
     fprintf(stderr, "%s [%s]: %s failed (%s):\n%s", PYSLAVE_CLASS, in->name, what,
             in->interpreter, tb[0] ? tb : line);
     fflush(stderr);
@@ -715,7 +748,7 @@ static int create_slave(Instance *in, fmi2Boolean visible, const char *guid)
     PyObj *mod = py->ImportModule(module_name);
     if (!mod) {
         char line[MSG_LEN / 2], tb[MSG_LEN * 2];
-        take_exception(py, line, sizeof line, tb, sizeof tb);
+        take_exception(py, line, sizeof line, tb, sizeof tb, NULL);
         describe_sys(py, sysinfo, sizeof sysinfo);
         report(in->logger, in->env, in->name, fmi2Error, "logStatusError", 1,
                "fmi2Instantiate: importing the slave module %s from %s failed: %s. The FMU "
@@ -952,7 +985,7 @@ static PyObj *get_values(Instance *in, const char *fmi, const char *method,
 static void bad_value(Instance *in, const char *fmi, fmi2ValueReference vr, const char *type)
 {
     char line[MSG_LEN / 2];
-    take_exception(&in->py, line, sizeof line, NULL, 0);
+    take_exception(&in->py, line, sizeof line, NULL, 0, NULL);
     LOG_ERROR(in, "%s: the value of value reference %u is not a %s: %s", fmi, vr, type, line);
 }
 
