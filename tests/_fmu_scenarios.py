@@ -408,11 +408,17 @@ def sc_bad(fmu_dir: str) -> None:
     out["arm_neg_m1"] = {"statuses": st, "messages": [m[2] for m in h.messages],
                          "q": h.get_reals(ARM_X)}
     h.free()
-    # a wrong-typed access never raises into the host
+    # a wrong-typed set is the host's error: fmi2Error, the instance stays healthy
+    from fmpy.fmi1 import FMICallException
+
     h = Host(fmu_dir, "IT2AFSTC", "wrongtype")
     h.init()
-    h.fmu.setInteger([h.vr["q[1]"]], [3])
-    st = [h.step(0.0)]
+    try:
+        h.fmu.setInteger([h.vr["q[1]"]], [3])
+        st = [0]
+    except FMICallException as exc:
+        st = [exc.status]
+    st.append(h.step(0.0))
     out["wrong_type"] = {"statuses": st, "messages": [m[2] for m in h.messages],
                          "log_status": [m[0] for m in h.messages]}
     h.free()

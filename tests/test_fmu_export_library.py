@@ -104,7 +104,7 @@ vals = (c_double * 2)()
 vrs = (c_uint * 2)(vr["q[1]"], vr["q[2]"])
 out["get"] = lib.fmi2GetReal(c, vrs, 2, vals)
 out["get_null"] = lib.fmi2GetReal(c, None, 2, vals)
-# a garbage serialised state: the slave's json.loads raises -> fmi2Error, the instance lives on
+# a garbage serialised state: refused (FmiCallError) -> fmi2Error, the instance lives on
 s = c_void_p()
 out["deser_garbage"] = lib.fmi2DeSerializeFMUstate(c, b"{not json", 9, byref(s))
 out["foreign_state"] = lib.fmi2SetFMUstate(c, ctypes.cast(vals, c_void_p))
@@ -164,7 +164,11 @@ def test_bad_calls_become_fmi_errors_with_messages_and_the_instance_lives_on(tmp
     assert r["restored"], r
     assert r["free_states"] == [0, 0] and r["reset"] == 0, r
     assert all(status == 3 for status, _ in r["messages"]), r["messages"]  # all errors
-    assert "JSONDecodeError" in proc.stderr  # with its traceback on stderr
+    # the adapter refused the bytes (FmiCallError): one line on stderr too, no traceback
+    assert "TwoLinkArm [inst]: fmi2DeSerializeFMUstate (TwoLinkArm._fmu_state_from_bytes) " \
+        "failed: deserializing the FMU state refused: 9 bytes that are not a serialized state " \
+        "(JSONDecodeError: " in proc.stderr, proc.stderr
+    assert "Traceback" not in proc.stderr, proc.stderr
 
 
 def _other_minor_python() -> str | None:

@@ -65,10 +65,13 @@ def test_bad_inputs_discard_latch_and_log():
     assert arm["statuses"] == [0, 2, 2, 2] and "input u[1] = nan" in arm["messages"][0]
     m1 = r["arm_neg_m1"]
     assert m1["statuses"] == [2, 2] and "m1 must be > 0" in m1["messages"][0]
-    # a wrong-typed set is the host's error: logged with status error, the instance healthy
-    assert r["wrong_type"]["statuses"] == [0]
-    assert "not a Integer variable" in r["wrong_type"]["messages"][0]
-    assert r["wrong_type"]["log_status"][0] == 3
+    # a wrong-typed set is the host's error: fmi2Error logged with status error, the instance
+    # healthy (its next step is fmi2OK)
+    assert r["wrong_type"]["statuses"] == [3, 0]
+    assert r["wrong_type"]["messages"] == [
+        "fmi2SetInteger (IT2AFSTC.set_integer) failed: value reference 0 is not an Integer "
+        "variable (it is q[1], a Real); nothing was read or written"]
+    assert r["wrong_type"]["log_status"] == [3]
     # with logging off the message still reaches stderr
     assert r["quiet"]["statuses"] == [2]
     assert "gamma_g[1,2] = -3.0 is out of range" in r["stderr"]
