@@ -220,3 +220,51 @@ def test_build_without_gcc_fails_cleanly_and_writes_no_fmu(tmp_path):
     assert proc.stderr.strip() == ("build_fmus.py: error: gcc is needed to compile the FMU's "
                                    "export library (not on PATH)"), proc.stderr
     assert not list((tmp_path / "out").glob("*.fmu*"))
+
+
+UNEXPECTED = r'''
+import ctypes, json, sys
+from ctypes import CFUNCTYPE, POINTER, Structure, byref, c_char_p, c_int, c_size_t, c_uint, c_void_p
+d, name, guid = sys.argv[1:4]
+LOGGER = CFUNCTYPE(None, c_void_p, c_char_p, c_int, c_char_p, c_char_p)
+class CB(Structure):
+    _fields_ = [("logger", LOGGER), ("allocateMemory", c_void_p), ("freeMemory", c_void_p),
+                ("stepFinished", c_void_p), ("componentEnvironment", c_void_p)]
+msgs = []
+cb = CB(LOGGER(lambda e, i, s, c, m: msgs.append([s, m.decode()])), None, None, None, None)
+lib = ctypes.CDLL(f"{d}/binaries/linux64/{name}.so")
+lib.fmi2Instantiate.restype = c_void_p
+lib.fmi2Instantiate.argtypes = [c_char_p, c_int, c_char_p, c_char_p, POINTER(CB), c_int, c_int]
+lib.fmi2GetBoolean.argtypes = [c_void_p, POINTER(c_uint), c_size_t, POINTER(c_int)]
+lib.fmi2GetReal.argtypes = [c_void_p, POINTER(c_uint), c_size_t, POINTER(ctypes.c_double)]
+c = lib.fmi2Instantiate(b"inst", 1, guid.encode(), f"file://{d}/resources".encode(), byref(cb),
+                        0, 0)
+vr, b, x = (c_uint * 1)(0), (c_int * 1)(), (ctypes.c_double * 1)()
+out = {"bool": lib.fmi2GetBoolean(c, vr, 1, b), "real": lib.fmi2GetReal(c, vr, 1, x),
+       "messages": msgs}
+print("RESULT " + json.dumps(out))
+'''
+
+
+def test_an_unexpected_exception_is_an_error_with_its_traceback_on_stderr(tmp_path):
+    """Only the adapter's FmiCallError is reported without a traceback: any other exception
+    (here a slave whose get_boolean divides by zero) keeps its type on the logger and its
+    traceback on stderr, and the instance still answers the next call."""
+    import xml.etree.ElementTree as ET
+
+    d = _so("TwoLinkArm", tmp_path)
+    res = d / "resources"
+    module = (res / "slavemodule.txt").read_text().split()[0]
+    with open(res / f"{module}.py", "a") as f:
+        f.write("\nTwoLinkArm.get_boolean = lambda self, vrs: [1 / 0]\n")
+    guid = ET.parse(d / "modelDescription.xml").getroot().get("guid")
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON")}
+    proc = subprocess.run([sys.executable, "-c", UNEXPECTED, str(d), "TwoLinkArm", guid],
+                          capture_output=True, text=True, env=env, cwd=str(tmp_path),
+                          timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    r = json.loads(proc.stdout.split("RESULT ", 1)[1])
+    assert (r["bool"], r["real"]) == (3, 0), r
+    assert r["messages"] == [[3, "fmi2GetBoolean (TwoLinkArm.get_boolean) failed: "
+                                 "ZeroDivisionError: division by zero"]], r
+    assert "Traceback (most recent call last)" in proc.stderr, proc.stderr
