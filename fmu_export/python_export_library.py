@@ -63,7 +63,8 @@ def _c_string(value: str) -> str:
     return f'"{value}"'
 
 
-def compile_export_library(model_identifier: str, out_dir: str | Path) -> Path:
+def compile_export_library(model_identifier: str, out_dir: str | Path,
+                           python_version: str | None = None) -> Path:
     """Compile ``<out_dir>/binaries/linux64/<model_identifier>.so`` with gcc and return it.
 
     Parameters
@@ -73,6 +74,10 @@ def compile_export_library(model_identifier: str, out_dir: str | Path) -> Path:
         by ``resources/slavemodule.txt`` (letters, digits, underscore; at most 64 characters).
     out_dir : path
         The (unzipped) FMU folder to put ``binaries/linux64/`` into; created if missing.
+    python_version : str, optional
+        The CPython ``major.minor`` the library accepts in its host (default: the running
+        interpreter's, the one whose libpython it records). The tests pass another one to check
+        the refusal of a host of another minor version without installing a second Python.
 
     Raises
     ------
@@ -90,7 +95,9 @@ def compile_export_library(model_identifier: str, out_dir: str | Path) -> Path:
     if gcc is None:
         raise RuntimeError("gcc is needed to compile the FMU's export library (not on PATH)")
     lib, soname = libpython_path()
-    version = f"{sys.version_info.major}.{sys.version_info.minor}"
+    version = python_version or f"{sys.version_info.major}.{sys.version_info.minor}"
+    if not re.fullmatch(r"[0-9]+\.[0-9]+", version):
+        raise ValueError(f"python_version {version!r}: expected major.minor, e.g. '3.11'")
     dest = Path(out_dir) / "binaries" / "linux64" / f"{model_identifier}.so"
     dest.parent.mkdir(parents=True, exist_ok=True)
     cmd = [gcc, *_CFLAGS, f"-I{fmi_headers()}",

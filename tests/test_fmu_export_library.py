@@ -171,40 +171,26 @@ def test_bad_calls_become_fmi_errors_with_messages_and_the_instance_lives_on(tmp
     assert "Traceback" not in proc.stderr, proc.stderr
 
 
-def _other_minor_python() -> str | None:
-    """A working CPython 3.x of another minor version: on PATH, or installed next to this
-    interpreter's base installation (pyenv's layout)."""
-    from pathlib import Path
-
-    here = f"python3.{sys.version_info.minor}"
-    cands = [shutil.which(f"python3.{m}") for m in (12, 13, 10)]
-    cands += sorted(str(p) for p in Path(sys.base_prefix).parent.glob("3.*/bin/python3.*")
-                    if p.name != here and p.name[len("python3."):].isdigit())
-    for exe in cands:
-        if exe and subprocess.run([exe, "-c", "pass"], capture_output=True,
-                                  timeout=30).returncode == 0:
-            return exe
-    return None
-
-
 def test_another_python_minor_version_is_refused_with_a_message(tmp_path):
-    exe = _other_minor_python()
-    if exe is None:
-        pytest.skip("no CPython of another minor version on this machine")
+    """A library built for CPython 3.(m+1) loaded by this 3.m interpreter is refused at
+    fmi2Instantiate, naming both versions (the check a host of another minor version meets)."""
+    from fmu_export.python_export_library import compile_export_library
+
     d = _so("Reference", tmp_path)
+    other = f"{sys.version_info.major}.{sys.version_info.minor + 1}"
+    compile_export_library("Reference", d, python_version=other)
     script = HOST.split("out = {}")[0] + (
         "c = lib.fmi2Instantiate(b'v', 1, b'x', uri, byref(cb), 0, 0)\n"
         "print('RESULT ' + json.dumps({'null': c is None, 'messages': msgs}))\n")
-    env = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON")}
-    proc = subprocess.run([exe, "-c", script, str(d), "Reference", "x"], capture_output=True,
-                          text=True, env=env, cwd=str(tmp_path), timeout=60)
+    proc = subprocess.run([sys.executable, "-c", script, str(d), "Reference", "x"],
+                          capture_output=True, text=True, cwd=str(tmp_path), timeout=60)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     r = json.loads(proc.stdout.split("RESULT ", 1)[1])
     assert r["null"], r
     [(status, msg)] = r["messages"]
-    built = f"{sys.version_info.major}.{sys.version_info.minor}"
-    assert status == 3 and f"built for CPython {built}" in msg, msg
-    assert "the host process's CPython is Python 3." in msg, msg
+    here = f"{sys.version_info.major}.{sys.version_info.minor}"
+    assert status == 3 and f"built for CPython {other}" in msg, msg
+    assert f"the host process's CPython is Python {here}" in msg, msg
 
 
 def test_build_without_gcc_fails_cleanly_and_writes_no_fmu(tmp_path):

@@ -156,7 +156,6 @@ def _alive(pid: int) -> bool:
     return state not in ("Z", "X")
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="uses /proc")
 def test_a_hung_child_dies_with_its_killed_parent(fmus, tmp_path):
     ssp = _ssp(fmus, tmp_path, 6, t_fail=0.05)
     code = ("import sys; from cosim.engine.isolate import run_isolated; "

@@ -524,7 +524,8 @@ def test_sources_compile_clean(tmp_path, cc):
     """C99, -Wall -Wextra -pedantic clean (as errors) with gcc and mingw-w64, every source of
     the controller FMUs (the three paper ones and a TOML one)."""
     if shutil.which(cc) is None:
-        pytest.skip(f"{cc} is not installed (Debian gcc-mingw-w64-x86-64)")
+        pytest.fail(f"{cc} is not installed: install Debian's gcc-mingw-w64-x86-64 (.ci/run "
+                    "does)")
     from fmu_controller.native_config import C_SOURCES
 
     for name, toml in (("IT2AFSTC", None), ("FSTC", None), ("FSMC", None),
@@ -543,7 +544,8 @@ def test_math_sources_compile_clean_with_mingw(tmp_path):
     """The variants gcc builds above (-Werror) compile -pedantic clean with mingw-w64 too."""
     cc = "x86_64-w64-mingw32-gcc"
     if shutil.which(cc) is None:
-        pytest.skip(f"{cc} is not installed (Debian gcc-mingw-w64-x86-64)")
+        pytest.fail(f"{cc} is not installed: install Debian's gcc-mingw-w64-x86-64 (.ci/run "
+                    "does)")
     from fmu_controller.native_config import C_SOURCES
 
     for shape in ("paper-ekm", "paper-eiasc", "p2-k3-exhaustive", "paper-nt", "paper-bmm",

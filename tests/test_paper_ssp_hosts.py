@@ -4,7 +4,6 @@ crosscheck`` compares the hosts, lists the missing ones and fails beyond its tol
 
 from __future__ import annotations
 
-import importlib.util
 import zipfile
 
 import numpy as np
@@ -21,7 +20,6 @@ from cosim.study.paper_ssp import paper_connections
 
 NAMES = ["IT2AFSTC", "FSTC", "FSMC", "TwoLinkArm", "Reference"]
 T = 2.0
-HAVE_LIBCOSIM = importlib.util.find_spec("libcosimpy") is not None
 
 
 @pytest.fixture(scope="module")
@@ -58,7 +56,6 @@ def test_high_gain_ssp_carries_its_gains(fmu_dir, tmp_path):
     assert params["Controller.beta[2]"] == cfg.beta[1]
 
 
-@pytest.mark.skipif(not HAVE_LIBCOSIM, reason="libcosimpy (dev extra) not installed")
 @pytest.mark.parametrize("run", PAPER_RUNS, ids=[r.name for r in PAPER_RUNS])
 def test_foreign_hosts_equal_this_master_in_jacobi(fmu_dir, tmp_path, run):
     ssp = write_run_ssp(tmp_path, run, fmu_dir, t_end=T)
@@ -74,7 +71,6 @@ def test_foreign_hosts_equal_this_master_in_jacobi(fmu_dir, tmp_path, run):
             assert rows[host].algorithm == "jacobi" and rows[host].worst == 0.0
 
 
-@pytest.mark.skipif(not HAVE_LIBCOSIM, reason="libcosimpy (dev extra) not installed")
 def test_crosscheck_command_table_and_exit_status(fmu_dir, tmp_path, capsys):
     run = next(r for r in PAPER_RUNS if r.name == "FSMC")
     ssp = write_run_ssp(tmp_path, run, fmu_dir, t_end=T)
