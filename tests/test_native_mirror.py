@@ -206,8 +206,8 @@ def test_sample_period_warning_once(model_libs):
 
 
 def test_grid_tolerance_is_the_pythonfmu_one():
-    """One snapping rule: the C glue and models use MODEL_GRID_TOLERANCE, the value of the
-    pythonfmu adapter's GRID_SLACK."""
+    """One snapping rule: the C glue and models use MODEL_GRID_TOLERANCE (directly or through
+    model.h's model_grid_time), the value of the pythonfmu adapter's GRID_SLACK."""
     from fmu_export.pythonfmu_adapter import FmiAdapter
 
     model_h = (ROOT / "fmu_export" / "c" / "model.h").read_text()
@@ -216,7 +216,8 @@ def test_grid_tolerance_is_the_pythonfmu_one():
     for f in ("fmu_export/c/fmu_instance.c", "fmu_plant/c/reference_model.c",
               "fmu_controller/c/controller_model.c"):
         text = (ROOT / f).read_text()
-        assert "MODEL_GRID_TOLERANCE" in text and "1e-6 *" not in text.replace(
+        uses_rule = "MODEL_GRID_TOLERANCE" in text or "model_grid_time(" in text
+        assert uses_rule and "1e-6 *" not in text.replace(
             "SAMPLE_PERIOD_TOLERANCE", ""), f
 
 

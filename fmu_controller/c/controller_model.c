@@ -247,13 +247,9 @@ static void check_period(ControllerModel *m, double host_h, const ModelLogger *l
  * snaps its t alone, so this model does it again for a step that ends off the grid). */
 static double grid_time(ControllerModel *m, double t, double h)
 {
-    double k;
     if (!(m->h0 > 0.0))
         m->h0 = h;
-    k = floor((t - m->t0) / m->h0 + 0.5);
-    if (k >= 0.0 && fabs(t - (m->t0 + k * m->h0)) <= MODEL_GRID_TOLERANCE * m->h0)
-        return m->t0 + k * m->h0;
-    return t;
+    return model_grid_time(t, m->t0, m->h0);
 }
 
 /* ControllerSlave._step */

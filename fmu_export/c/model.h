@@ -18,6 +18,7 @@
 #ifndef FMU_EXPORT_MODEL_H
 #define FMU_EXPORT_MODEL_H
 
+#include <math.h>
 #include <stddef.h>
 
 #include "model_variables.h" /* generated per FMU by fmu_export/native_variables.py */
@@ -107,6 +108,16 @@ void model_warn(const ModelLogger *logger, const char *fmt, ...)
  * for two million steps; the same tolerance in both kinds keeps their times identical
  * under every host, and a real change of the step to a non-multiple is far above 1e-3 h. */
 #define MODEL_GRID_TOLERANCE 1e-3
+
+/* FmiAdapter.grid_time: t as the grid point t0 + k h0 it stands for, or t itself off the
+ * grid (the rule above; shared by the model files that snap their own times). */
+static inline double model_grid_time(double t, double t0, double h0)
+{
+    double k = floor((t - t0) / h0 + 0.5);
+    if (k >= 0.0 && fabs(t - (t0 + k * h0)) <= MODEL_GRID_TOLERANCE * h0)
+        return t0 + k * h0;
+    return t;
+}
 
 /* ---- implemented by each model file ------------------------------------------------ */
 

@@ -66,13 +66,9 @@ ModelStatus model_do_step(void *data, ModelValues *values, double t, double h, d
                           const ModelLogger *logger)
 {
     ReferenceData *d = (ReferenceData *)data;
-    double end = t + h, k;
     (void)logger;
     (void)host_h;
     if (!(d->h0 > 0.0)) d->h0 = h;
-    k = floor((end - d->t0) / d->h0 + 0.5);
-    if (k >= 0.0 && fabs(end - (d->t0 + k * d->h0)) <= MODEL_GRID_TOLERANCE * d->h0)
-        end = d->t0 + k * d->h0;
-    publish(d, values, end);
+    publish(d, values, model_grid_time(t + h, d->t0, d->h0));
     return MODEL_OK;
 }
