@@ -53,13 +53,23 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--native", action="store_true", help="native C FMUs instead (FMI 2.0 in "
                     "DIR/native/, FMI 3.0 in DIR/native-fmi3/; fmu_export/native_build.py)")
     ap.add_argument("--fmi", default="2", help="with --native: FMI version 2, 3 or 2,3")
+    ap.add_argument("--platforms", default=None, metavar="P,P,...",
+                    help="with --native: the platforms to compile, all required (linux64, win64, "
+                         "aarch64-linux; default: those whose compilers are present, naming "
+                         "each one left out)")
     args = ap.parse_args(argv)
     try:
+        if args.config:  # the one reader: a bad TOML is refused naming the file and the key
+            from fmu_controller.toml_config import load_controller_toml
+
+            load_controller_toml(args.config)
         if args.native:
             from fmu_export.native_build import main_native
 
             paths = main_native(args.out, args.only, args.fmi, args.config, args.name,
-                                reference=not args.no_reference)
+                                reference=not args.no_reference, platforms=args.platforms)
+        elif args.platforms is not None:
+            ap.error("--platforms goes with --native (the pythonfmu build is linux64)")
         elif args.config:
             config = load_toml(args.config)
             name = args.name or config.get("fmu", {}).get("name")

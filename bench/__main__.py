@@ -29,6 +29,7 @@ GROUPS = {
     "master": "bench.master_cases",
     "campaign": "bench.campaign_cases",
     "native": "bench.native_host_cases",
+    "startup": "bench.startup_cases",
 }
 
 

@@ -60,7 +60,8 @@ def paper_ssp(out_dir: str | Path, controller: str = "IT2-AFSTC",
     ``fmu_dir`` is None).  ``coriolis="paper"`` sets ``Arm.coriolis_paper = true``."""
     out_dir = Path(out_dir)
     fmus = Path(fmu_dir) if fmu_dir is not None else build_paper_fmus(out_dir / "fmus")
-    params = {"Arm.coriolis_paper": coriolis == "paper"}
+    params = {"Arm.coriolis_paper": coriolis == "paper", "Arm.mass_variation": True,
+              "Arm.disturbance": True}  # the paper's plant (the arm FMU's defaults: nominal)
     params.update(parameters or {})
     name = PAPER_FMU_NAMES.get(controller, controller)
     return write_paper_ssp(out_dir / f"paper_{name}.ssp", fmus / f"{name}.fmu",

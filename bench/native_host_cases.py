@@ -8,6 +8,9 @@
 * the paper IT2-AFSTC run, 20 s at 1 ms, under this project's master through the native FMUs
   and through the pythonfmu FMUs (``Master.run`` stepping loop, median of ``repeats``; and the
   processor time of the whole ``run`` call, which a loaded machine does not inflate);
+* the same native run under this master with its C loop (``cosim.engine.cloop``) and with its
+  generated Python loop, against the C host below, interleaved in one run (processor times:
+  the master's per-core throughput as a fraction of the C host's);
 * the pure C loop: the plain C host ``tests/c_host/loop_host.c`` (no Python in the process)
   on the native FMUs, the same 20 s run with every Real output recorded and no CSV written
   (the host's own clocks, wall and processor time, around its stepping loop; and the whole
@@ -27,7 +30,7 @@ from pathlib import Path
 from typing import Any
 
 __all__ = ["cases", "native_fmu_dir", "python_fmu_dir", "bench_paper_native",
-           "bench_c_loop", "bench_campaign_native"]
+           "bench_c_loop", "bench_master_loops", "bench_campaign_native"]
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ("IT2AFSTC", "TwoLinkArm", "Reference")
@@ -50,11 +53,12 @@ def native_fmu_dir(workdir: Path) -> Path:
     return out / "native"
 
 
-def _master_wall(ssp: Path, t_end: float, h: float) -> tuple[float, float]:
+def _master_wall(ssp: Path, t_end: float, h: float,
+                 loop: str = "auto") -> tuple[float, float]:
     """(stepping wall time, processor time of the whole ``run`` call) in seconds."""
     from cosim.engine.master import Master
 
-    m = Master(ssp, step=h)
+    m = Master(ssp, step=h, loop=loop)
     c0 = time.process_time()
     res = m.run(stop_time=t_end)
     cpu = time.process_time() - c0
@@ -126,6 +130,36 @@ def bench_c_loop(workdir: Path, t_end: float = 20.0, h: float = 1e-3,
             "loop_range_s": [round(min(loop), 4), round(max(loop), 4)], "repeats": repeats}
 
 
+def bench_master_loops(workdir: Path, t_end: float = 20.0, h: float = 1e-3,
+                       repeats: int = 5) -> dict[str, Any]:
+    """The native paper run under this master, C loop and Python loop, and in the C host,
+    interleaved (medians; processor times of ``Master.run`` and of the host's stepping loop)."""
+    from bench.master_cases import paper_ssp
+
+    ns = _support()
+    workdir = Path(workdir)
+    ssp = paper_ssp(workdir / "paper_native", "IT2-AFSTC", native_fmu_dir(workdir))
+    host = ns.compile_host(workdir / "c_host")
+    plan = workdir / "c_loop_plan.txt"
+    ns.write_plan(plan, ssp, steps=int(round(t_end / h)), step=h)
+    cpu: dict[str, list[float]] = {"c": [], "python": [], "host": []}
+    for _ in range(repeats):
+        for loop in ("c", "python"):
+            cpu[loop].append(_master_wall(ssp, t_end, h, loop)[1])
+        r = ns.run_host([host], plan, timeout=120)
+        if r.returncode != 0:
+            raise RuntimeError(f"C host failed: {r.stderr[-2000:]}")
+        cpu["host"].append(r.cpu_s)
+    med = {k: statistics.median(v) for k, v in cpu.items()}
+    return {"c_loop_cpu_s": round(med["c"], 4), "python_loop_cpu_s": round(med["python"], 4),
+            "c_host_cpu_s": round(med["host"], 4),
+            "c_loop_vs_host_throughput": round(med["host"] / med["c"], 3),
+            "python_loop_vs_host_throughput": round(med["host"] / med["python"], 3),
+            "c_loop_speedup": round(med["python"] / med["c"], 2),
+            "ranges_s": {k: [round(min(v), 4), round(max(v), 4)] for k, v in cpu.items()},
+            "repeats": repeats}
+
+
 def _campaign(fmu_dir: Path, out: Path, runs: int, stop: float, workers: int) -> dict:
     from bench.campaign_cases import SPEC
     from cosim.campaign.execute import make_client, run_campaign
@@ -172,6 +206,8 @@ def cases(workdir: Path | None = None) -> list[dict[str, Any]]:
                  "FMUs", **bench_paper_native(workdir)})
     rows.append({"name": "paper IT2-AFSTC 20 s @ 1 ms, C host + native FMUs (no Python)",
                  **bench_c_loop(workdir)})
+    rows.append({"name": "paper IT2-AFSTC 20 s @ 1 ms, native FMUs: this master's C loop and "
+                 "Python loop vs the C host (processor time)", **bench_master_loops(workdir)})
     rows.append({"name": "campaign 16 runs x 10 s IT2-AFSTC, 2 workers: native vs pythonfmu",
                  **bench_campaign_native(workdir)})
     return rows

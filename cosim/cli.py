@@ -1,5 +1,5 @@
-"""The ``cosim`` command line: ``paper``, ``run``, ``validate``, ``plot``, ``sweep``,
-``crosscheck``, ``fmi-cross-check``.
+"""The ``cosim`` command line: ``paper``, ``run``, ``validate``, ``plot``, ``connect``,
+``sweep``, ``crosscheck``, ``fmi-cross-check``.
 
 Each subcommand lives in the command module of the room that owns its concern
 (:mod:`cosim.engine.commands`, :mod:`cosim.study.commands`, :mod:`cosim.campaign.commands`) and
@@ -29,17 +29,21 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     from .campaign.commands import add_sweep_parser
     from .engine.commands import add_plot_parser, add_run_parser, add_validate_parser
+    from .engine.connect import add_connect_parser
     from .engine.crosscheck import add_crosscheck_parser
     from .study.commands import add_paper_parser
     from .study.fmi_cross_check import add_fmi_cross_check_parser
+    from .tune.commands import add_tune_parser
 
     add_paper_parser(sub)
     add_run_parser(sub)
     add_validate_parser(sub)
     add_plot_parser(sub)
+    add_connect_parser(sub)
     add_sweep_parser(sub)
     add_crosscheck_parser(sub)
     add_fmi_cross_check_parser(sub)
+    add_tune_parser(sub)
     return parser
 
 

@@ -1,7 +1,8 @@
-"""Compatibility shim: this module moved to :mod:`cosim.study.metrics` (import from there).
+"""Public API: ``cosim.metrics`` is the stable import path of what it re-exports from
+:mod:`cosim.study.metrics` (README, "Public API").
 
-Kept so that scripts written against the flat layout keep working; it re-exports the
-public names only.
+The rooms (``cosim.engine``, ``cosim.study``) may split or move modules; the names listed in
+``__all__`` stay importable from here with the same objects (``tests/test_layout.py``).
 """
 
 from __future__ import annotations

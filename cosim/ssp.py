@@ -1,8 +1,9 @@
-"""Compatibility shim: this module moved to :mod:`cosim.engine.ssp` (import from there).
+"""Public API: ``cosim.ssp`` is the stable import path of what it re-exports from
+:mod:`cosim.engine.ssp` (README, "Public API").
 
-Kept so that scripts written against the flat layout keep working; it re-exports the
-public names only. The paper's loop (``write_paper_ssp``, ``paper_connections``) is
-:mod:`cosim.study.paper_ssp`.
+The rooms (``cosim.engine``, ``cosim.study``) may split or move modules; the names listed in
+``__all__`` stay importable from here with the same objects (``tests/test_layout.py``).
+The paper's loop (``write_paper_ssp``, ``paper_connections``) is :mod:`cosim.study.paper_ssp`.
 """
 
 from __future__ import annotations

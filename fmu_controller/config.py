@@ -2,6 +2,8 @@
 
 Every field of :class:`ControllerConfig` is a number, a string or a tuple of them, so a config
 round-trips through ``to_dict`` / :func:`config_from_dict` (and so through TOML or JSON).
+:func:`config_from_dict` also reads a preset as the base (``preset = "NAME"``, the fields given
+overriding it) and a sizing statement (``sizing = {...}``, :mod:`fmu_controller.sizing`).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ __all__ = [
     "PRESET_NAMES",
     "paper_config",
     "config_from_dict",
+    "preset_name",
 ]
 
 VELOCITY_SOURCES = ("measured", "levant", "lowpass")
@@ -27,6 +30,9 @@ PAPER_RUN_NAMES = ("IT2-AFSTC", "FSTC", "FSMC", "FSTC-high", "FSMC-high")
 PRESET_NAMES = ("IT2-AFSTC-smooth", "IT2-AFSTC-smooth-noise", "IT2-AFSTC-robust-G")
 
 _HALF_PI = math.pi / 2
+#: the fields whose length follows n, p, k (a preset's must be given when those change)
+_DIMENSIONED = ("lam", "gamma_f", "gamma_g", "gamma_a", "gamma_b", "alpha", "beta", "mu",
+                "g_hat0", "state_radius", "s_radius", "phi")
 
 
 @dataclass(frozen=True)
@@ -43,8 +49,9 @@ class ControllerConfig:
         eq. 35) or ``"sign"`` (FSMC, eq. 34).
     fuzzy : ``"it2"`` or ``"t1"``: the kind of the F-hat, G-hat (and gain) fuzzy systems.
     lam : sliding-surface slopes lambda_i (eq. 7), > 0.
-    gamma_f, gamma_g, gamma_a, gamma_b : learning rates of eqs 13 and 24, > 0 (``gamma_a >= 0``:
-        0 switches the integral term ``u_a`` off, beyond the paper).
+    gamma_f, gamma_g, gamma_a, gamma_b : learning rates of eqs 13 and 24, >= 0: 0 means "do not
+        adapt this estimate" (e.g. ``gamma_g`` with zero off-diagonals keeps those couplings at
+        ``g_hat0``; ``gamma_a = 0`` switches the integral term ``u_a`` off), beyond the paper.
     alpha, beta : fixed super-twisting gains (FSTC); mu : sign gains (FSMC).
     g_hat0 : the initial G-hat (every rule of g_ij starts at g_hat0[i][j], so G-hat(x) = g_hat0).
     f_inputs, g_inputs : state indices feeding the F-hat and G-hat rule bases (default: the whole
@@ -185,23 +192,86 @@ def config_from_dict(d: dict) -> ControllerConfig:
 
     ``k`` defaults to ``p`` when ``p`` is given without it (square systems); the universes
     may be given as ``state_universe`` / ``s_universe`` lists of ``[lo, hi]``.
+
+    ``preset`` (one of :data:`PAPER_RUN_NAMES` + :data:`PRESET_NAMES`, or their FMU names
+    without dashes, e.g. ``"IT2AFSTCsmooth"``) takes that configuration as the base and the
+    other keys override its fields; ``sizing`` (a table, :data:`~fmu_controller.sizing.SIZING_KEYS`)
+    sets fields by the sizing rules of :mod:`fmu_controller.sizing` from what the user states.
+    A field given and sized at once is refused.
     """
     names = {f.name for f in dataclasses.fields(ControllerConfig)}
-    extra = {"state_universe", "s_universe"}
+    extra = {"state_universe", "s_universe", "preset", "sizing"}
     unknown = sorted(set(d) - names - extra)
     if unknown:
         raise ValueError(f"controller config: unknown field(s) {unknown}; allowed: "
                          f"{sorted(names | extra)}")
     d = _universes(d)
+    base: dict = {}
+    if "preset" in d:
+        base = paper_config(preset_name(d["preset"])).to_dict()
+        d = {k: v for k, v in d.items() if k != "preset"}
     k_default = "k" not in d and "p" in d
     if k_default:
         d["k"] = d["p"]
+    if "sizing" in d:
+        d = _apply_sizing(base, d)
+    merged = {**base, **d}
     try:
-        return ControllerConfig(**{k: _to_tuples(v) for k, v in d.items()})
+        return ControllerConfig(**{k: _to_tuples(v) for k, v in merged.items()})
     except ValueError as exc:
+        hint = _preset_hint(base, d, merged) if base else ""
         if k_default:
-            raise ValueError(f"{exc} (k was not given: it defaults to p = {d['p']})") from None
+            raise ValueError(f"{exc} (k was not given: it defaults to p = {d['p']}){hint}"
+                             ) from None
+        if hint:
+            raise ValueError(f"{exc}{hint}") from None
         raise
+
+
+def preset_name(name: object) -> str:
+    """The configuration name of a preset given by that name or its FMU name without dashes
+    (``"IT2AFSTCsmooth"`` -> ``"IT2-AFSTC-smooth"``); ValueError naming the allowed values."""
+    known = PAPER_RUN_NAMES + PRESET_NAMES
+    for k in known:
+        if name in (k, k.replace("-", "")):
+            return k
+    raise ValueError(f"preset: expected one of {list(known)} (or the same without dashes, "
+                     f"e.g. 'IT2AFSTCsmooth'), got {name!r}")
+
+
+def _apply_sizing(base: dict, d: dict) -> dict:
+    """``d`` without ``sizing``, the fields it sizes added (a field both given and sized is
+    refused)."""
+    from .sizing import sized_fields
+
+    d = dict(d)
+    sizing = d.pop("sizing")
+    if not isinstance(sizing, dict):
+        raise ValueError(f"sizing: expected a table ([controller.sizing]), got {sizing!r}")
+    fields = {**ControllerConfig().to_dict(), **base, **d}
+    if "velocity_noise" in sizing and "gamma_b" not in d:
+        fields["gamma_b"] = list(ControllerConfig().gamma_b)  # Table 1's noise-free rate
+    sized = sized_fields(sizing, fields)
+    both = sorted(k for k in sized if k in d and k != "gamma_b")
+    if both:
+        raise ValueError(f"controller config: field(s) {both} given and sized by "
+                         f"[controller.sizing] at once; give one of them")
+    d.update(sized)
+    return d
+
+
+def _preset_hint(base: dict, d: dict, merged: dict) -> str:
+    """Why a preset's field may not fit: its vectors are sized for its own n, p, k."""
+    dims = tuple(merged.get(x) for x in ("n", "p", "k"))
+    own = tuple(base[x] for x in ("n", "p", "k"))
+    if dims == own:
+        return ""
+    unused = {"fuzzy_super_twisting": ("alpha", "beta", "mu"),
+              "super_twisting": ("gamma_a", "gamma_b", "mu"),
+              "sign": ("gamma_a", "gamma_b", "alpha", "beta", "phi")}.get(merged["reaching"], ())
+    kept = sorted(k for k in _DIMENSIONED if k in base and k not in d and k not in unused)
+    return (f" (the preset {base['name']!r} is sized for n, p, k = {own}; with n, p, k = "
+            f"{dims} give its vector fields too: {kept})")
 
 
 def paper_config(name: str = "IT2-AFSTC") -> ControllerConfig:
@@ -211,8 +281,10 @@ def paper_config(name: str = "IT2-AFSTC") -> ControllerConfig:
     Table 1's "gamma(1), gamma(2)" are gamma_f; its second "alpha_1" row is alpha_2 = 3.
 
     Beyond the paper, ``name`` may also be one of :data:`PRESET_NAMES` (issue 13): IT2-AFSTC with
-    the options of this project, sized by these rules for another plant (``lambda``, the
-    Table 1 rates and the rest of the controller unchanged):
+    the options of this project, sized by these rules (``lambda``, the Table 1 rates and the
+    rest of the controller unchanged). For another plant a controller TOML names the preset
+    (``preset = "NAME"``) and states the plant in ``[controller.sizing]``; the rules are then
+    applied by :func:`fmu_controller.sizing.sized_fields`:
 
     ``IT2-AFSTC-smooth`` (tracks like IT2-AFSTC, control as smooth as FSTC's)
         * ``s_radius_i = lambda_min * e_band``: the gain systems resolve the sign of ``s`` at the
@@ -312,7 +384,7 @@ def _validate(c: ControllerConfig) -> None:
             if positive and (x <= 0 if strict else x < 0):
                 fail(fld, f"{length} numbers {'>' if strict else '>='} 0")
 
-    def matrix(fld: str, positive: bool) -> None:
+    def matrix(fld: str, positive: bool, strict: bool = True) -> None:
         v = getattr(c, fld)
         ok = isinstance(v, tuple) and len(v) == c.p and all(
             isinstance(r, tuple) and len(r) == c.k for r in v)
@@ -322,18 +394,20 @@ def _validate(c: ControllerConfig) -> None:
             for x in r:
                 if not isinstance(x, int | float) or not math.isfinite(x):
                     fail(fld, "finite numbers")
-                if positive and x <= 0:
-                    fail(fld, "numbers > 0")
+                if positive and (x <= 0 if strict else x < 0):
+                    fail(fld, f"numbers {'>' if strict else '>='} 0")
 
     vector("lam", c.p, True)
-    vector("gamma_f", c.p, True)
-    matrix("gamma_g", True)
+    # a zero rate means "do not adapt this estimate" (theta' = 0 in eqs 13 and 24; the FMU
+    # parameters and the native C accept 0 as well)
+    vector("gamma_f", c.p, True, strict=False)
+    matrix("gamma_g", True, strict=False)
     # the gains of the other reaching laws are not used, so not checked against p
     if c.reaching == "fuzzy_super_twisting":
         vector("gamma_a", c.p, True, strict=False)
         if c.phi is not None:
             vector("phi", c.p, True, strict=False)
-        vector("gamma_b", c.p, True)
+        vector("gamma_b", c.p, True, strict=False)
     elif c.reaching == "super_twisting":
         vector("alpha", c.p, True, strict=False)
         vector("beta", c.p, True, strict=False)

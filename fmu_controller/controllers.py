@@ -191,6 +191,22 @@ class Controller:
 
     _LISTS = ("_z", "_sign_s", "_vel0", "_vel1", "_x_prev", "_u", "_s", "_e", "_y")
 
+    def first_non_finite(self) -> tuple[str, float] | None:
+        """``(quantity, value)`` of the first learned quantity or output that is not finite
+        (theta, the pending rates, the integrals z, the velocity estimator, u, s, e, the bank
+        outputs y, sigma_min), or None: an OK step leaves every one finite (the native
+        controller checks the same quantities before it commits, ``step_unhealthy``)."""
+        for name, arr in (("theta", self.theta), ("rate", self._rate)):
+            if not np.isfinite(arr).all():
+                return name, float(arr.flat[int(np.argmin(np.isfinite(arr)))])
+        for name in ("_z", "_vel0", "_vel1", "_x_prev", "_u", "_s", "_e", "_y"):
+            for x in getattr(self, name):
+                if not math.isfinite(x):
+                    return name.lstrip("_"), float(x)
+        if not math.isfinite(self.sigma_min):
+            return "sigma_min", float(self.sigma_min)
+        return None
+
     def get_state(self) -> dict:
         """Every theta, integrator, pending rate and counter, as JSON-safe plain data."""
         st = {name: list(getattr(self, name)) for name in self._LISTS}

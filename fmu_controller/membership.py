@@ -17,6 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = [
+    "MEAN_SPREAD_FRAC",
+    "TRIANGLE_FOU",
     "Partition",
     "GaussianPartition",
     "GaussianMeanPartition",
@@ -25,6 +27,13 @@ __all__ = [
     "triangular_partition",
     "make_partition",
 ]
+
+
+#: Half-width of the uncertain mean of an IT2 ``gauss_mean`` set, as a fraction of the spacing.
+MEAN_SPREAD_FRAC = 0.1
+#: Footprint of uncertainty of IT2 triangles (upper widened, lower narrowed), fraction of the
+#: spacing.
+TRIANGLE_FOU = 0.2
 
 
 def _check_universe(lo: float, hi: float) -> None:
@@ -198,7 +207,7 @@ def gaussian_partition(
     return GaussianPartition(-radius, radius, tuple(float(c) for c in centers), sig_lo, sig_up)
 
 
-def triangular_partition(radius: float, n_sets: int = 3, fou: float | None = 0.2
+def triangular_partition(radius: float, n_sets: int = 3, fou: float | None = TRIANGLE_FOU
                          ) -> TrapezoidPartition:
     """Triangular sets centred evenly over ``[-radius, radius]``, neighbours crossing at 0.5.
 
@@ -233,9 +242,9 @@ def make_partition(family: str, radius: float, n_sets: int = 3, it2: bool = True
     if family == "gauss_mean":
         spacing = 2 * radius / (n_sets - 1) if n_sets > 1 else radius
         centers = tuple(float(c) for c in np.linspace(-radius, radius, n_sets))
-        spread = (0.1 * spacing if it2 else 0.0,) * n_sets
+        spread = (MEAN_SPREAD_FRAC * spacing if it2 else 0.0,) * n_sets
         return GaussianMeanPartition(-radius, radius, centers, spread,
                                      (t1_width * spacing,) * n_sets)
     if family == "triangular":
-        return triangular_partition(radius, n_sets, 0.2 if it2 else None)
+        return triangular_partition(radius, n_sets, TRIANGLE_FOU if it2 else None)
     raise ValueError(f"family: expected 'gauss_std', 'gauss_mean' or 'triangular', got {family!r}")

@@ -5,7 +5,10 @@ The C controllers (``fmu_controller/c/``) are fixed-size: the structure of a
 the number and shape of the sets, the type reduction, the reaching law and the options) becomes
 compile-time constants, so every array of the controller's state has a fixed size and the state
 holds no pointers. The values a user tunes (``lambda``, ``gamma_*``, ``alpha``/``beta``/``mu``,
-``G_hat0``, the universes' radii and centres) are not baked in: they arrive as FMI parameters.
+``G_hat0``, the universes' radii and centres, and the options ``phi``, ``g_floor``,
+``velocity``, ``vel_tau``, ``diff_lipschitz``) are not baked in: they arrive as FMI parameters
+(``velocity`` as an FMI String). What :func:`~fmu_controller.inert.inert_parameters` says of
+them is rendered as tables over the run-time values it depends on (:func:`inert_tables`).
 
 Structures the C code does not implement are refused with a ValueError naming the field and the
 supported values (:data:`SUPPORTED`).
@@ -15,14 +18,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import re
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
-from .config import ControllerConfig
+from .config import VELOCITY_SOURCES, ControllerConfig
+from .inert import fmu_parameter_names, inert_parameters, integral_gain_field
+from .membership import MEAN_SPREAD_FRAC, TRIANGLE_FOU
 
 __all__ = ["SUPPORTED", "C_SOURCES", "C_HEADERS", "check_supported", "bank_layout",
-           "render_controller_config"]
+           "inert_tables", "render_controller_config"]
 
 #: What the native controllers implement, per ControllerConfig field (other fields: any value).
 SUPPORTED = {
@@ -32,9 +36,10 @@ SUPPORTED = {
 }
 
 #: The C sources of the controller math and its FMI model file, in ``fmu_controller/c/``.
-C_SOURCES = ("membership.c", "type_reduction.c", "fuzzy_bank.c", "reaching.c", "controller.c",
-             "controller_model.c")
-C_HEADERS = ("membership.h", "type_reduction.h", "fuzzy_bank.h", "reaching.h", "controller.h")
+C_SOURCES = ("membership.c", "type_reduction.c", "fuzzy_bank.c", "reaching.c", "projection.c",
+             "differentiator.c", "controller.c", "controller_model.c")
+C_HEADERS = ("membership.h", "type_reduction.h", "fuzzy_bank.h", "reaching.h", "projection.h",
+             "differentiator.h", "controller.h")
 
 # Largest exponent magnitude a rule's firing may reach (exp(-700) is a normal double): with
 # more the firing of a rule can underflow to zero, for which the bank takes numpy's general
@@ -49,7 +54,8 @@ _KNOWN_FIELDS = frozenset((
     "name", "reaching", "fuzzy", "n", "p", "k", "lam", "gamma_f", "gamma_g", "gamma_a",
     "gamma_b", "alpha", "beta", "mu", "g_hat0", "f_inputs", "g_inputs", "state_radius",
     "s_radius", "state_centre", "s_centre", "n_sets", "mf", "fou", "t1_width",
-    "type_reduction", "leakage", "theta_bound", "u_max", "dead_zone", "on_invalid"))
+    "type_reduction", "leakage", "theta_bound", "u_max", "dead_zone", "on_invalid",
+    "phi", "g_floor", "velocity", "diff_lipschitz", "vel_tau"))
 _REACHING = {"fuzzy_super_twisting": 1, "super_twisting": 2, "sign": 3}
 _MF = {"gauss_std": 1, "gauss_mean": 2, "triangular": 3}
 _TYPE_REDUCTION = {"km": 1, "nt": 2, "bmm": 3, "ekm": 4, "eiasc": 5, "exhaustive": 6}
@@ -106,8 +112,6 @@ def check_supported(c: ControllerConfig) -> None:
             continue
         default = f.default if f.default is not dataclasses.MISSING else (
             f.default_factory() if f.default_factory is not dataclasses.MISSING else None)
-        if f.name == "phi" and not any(c.phi_values):
-            continue  # phi = 0 for every output is the published sign(s) law
         if getattr(c, f.name) != default:
             raise ValueError(f"{f.name}: the native controllers do not implement this option; "
                              f"supported: its default {default!r} only, got "
@@ -130,7 +134,7 @@ def check_supported(c: ControllerConfig) -> None:
     # set's centre (or mean), (distance / sigma)^2 / 2 per input, distance (n_sets - 1)
     # spacings (+ the spread of an uncertain mean).
     frac = _sigma_fractions(c)[0]
-    spread = 0.1 if (c.mf == "gauss_mean" and c.fuzzy == "it2") else 0.0
+    spread = MEAN_SPREAD_FRAC if (c.mf == "gauss_mean" and c.fuzzy == "it2") else 0.0
     ratio = (max(c.n_sets - 1, 1) + spread) / frac
     worst = 0.5 * ratio * ratio * layout["max_nin"]
     if worst > _MAX_EXPONENT:
@@ -141,9 +145,63 @@ def check_supported(c: ControllerConfig) -> None:
                          f"inputs or wider sets")
 
 
-def _mangle(name: str) -> str:
-    """The C index-macro stem of an FMI name, as ``fmu_export.native_variables`` makes it."""
-    return re.sub(r"[^A-Za-z0-9_]", "_", name).rstrip("_")
+def inert_tables(c: ControllerConfig, ranges: str = "vector") -> dict[str, Any]:
+    """:func:`~fmu_controller.inert.inert_parameters` as the tables the C model file reads.
+
+    The function depends on the structure and on two run-time values (``velocity`` and which
+    integral gains are zero), so it is evaluated here over them, the names as the FMU's
+    parameters (:func:`~fmu_controller.inert.fmu_parameter_names` for ``ranges``, the
+    interface's ``"arm"`` or ``"vector"``): per velocity source the
+    inert names with every integral gain non-zero (``base``) and the names that a zero gain
+    of output ``i`` adds (``if_zero``); the C code takes ``base`` plus ``if_zero`` of each
+    zero gain (checked here to be what the function says with every gain zero).
+    """
+    gain = integral_gain_field(c)
+
+    def at(velocity: str, zero: tuple[int, ...]) -> frozenset[str]:
+        if velocity != "measured" and c.n != 2:
+            velocity = "measured"  # refused at initialization anyway (x' needs n = 2)
+        changes: dict[str, Any] = {"velocity": velocity}
+        if gain is not None:
+            changes[gain] = tuple(0.0 if i in zero else 1.0 for i in range(c.p))
+        return fmu_parameter_names(inert_parameters(c.replace(**changes)), c.p, ranges)
+
+    base = {v: at(v, ()) for v in VELOCITY_SOURCES}
+    if_zero = {v: [at(v, (i,)) - base[v] for i in range(c.p)] for v in VELOCITY_SOURCES}
+    for v in VELOCITY_SOURCES:
+        union = base[v].union(*if_zero[v])
+        if gain is not None and at(v, tuple(range(c.p))) != union:
+            raise ValueError("inert_parameters: not separable per output; the native tables "
+                             "cannot express it")
+    names = sorted(set().union(*base.values(), *(s for v in if_zero.values() for s in v)))
+    return {"gain": gain, "names": names,
+            "base": [[int(nm in base[v]) for nm in names] for v in VELOCITY_SOURCES],
+            "if_zero": [[[int(nm in s) for nm in names] for s in if_zero[v]]
+                        for v in VELOCITY_SOURCES]}
+
+
+def _inert_lines(c: ControllerConfig, ranges: str) -> list[str]:
+    tab = inert_tables(c, ranges)
+    gain = {None: 0, "gamma_a": 1, "alpha": 2}[tab["gain"]]
+
+    def nested(rows: Any) -> str:
+        if isinstance(rows, list):
+            return "{" + ", ".join(nested(r) for r in rows) + "}"
+        return str(rows)
+
+    return [
+        "/* run-time options: the velocity sources (config.VELOCITY_SOURCES order) and the",
+        " * parameters without effect (fmu_controller/inert.py, rendered by inert_tables) */",
+        f"#define CTL_N_VELOCITY {len(VELOCITY_SOURCES)}",
+        "#define CTL_VELOCITY_NAMES {" + ", ".join(_c_string(v) for v in VELOCITY_SOURCES)
+        + "}",
+        f"#define CTL_VELOCITY_CHOICES {_c_string(repr(list(VELOCITY_SOURCES)))}",
+        f"#define CTL_INTEGRAL_GAIN {gain} /* {tab['gain']} (1: gamma_a, 2: alpha, 0: none) */",
+        f"#define CTL_N_INERT {len(tab['names'])}",
+        "#define CTL_INERT_NAMES {" + ", ".join(_c_string(nm) for nm in tab["names"]) + "}",
+        f"#define CTL_INERT_BASE {nested(tab['base'])}",
+        f"#define CTL_INERT_IF_ZERO {nested(tab['if_zero'])}",
+    ]
 
 
 def _c_list(values: Sequence[Any]) -> str:
@@ -161,7 +219,8 @@ def _c_string(text: str) -> str:
     return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
-def _interface_lines(c: ControllerConfig, interface: Any) -> list[str]:
+def _interface_lines(c: ControllerConfig, interface: Any,
+                     index_macro: Callable[[str], str]) -> list[str]:
     state = list(interface.state)
     reference = list(interface.reference)
     control = list(interface.control)
@@ -176,7 +235,7 @@ def _interface_lines(c: ControllerConfig, interface: Any) -> list[str]:
         raise ValueError("interface.ranges: 'arm' (q_range, dq_range, s_range) needs n = p = 2")
 
     def idx(names: list[str]) -> str:
-        return _c_list([f"R_{_mangle(nm)}" for nm in names])
+        return _c_list([index_macro(nm) for nm in names])
 
     def strs(names: list[str]) -> str:
         return "{" + ", ".join(_c_string(nm) for nm in names) + "}"
@@ -194,7 +253,8 @@ def _interface_lines(c: ControllerConfig, interface: Any) -> list[str]:
     ]
 
 
-def render_controller_config(config: ControllerConfig, interface: Any = None) -> str:
+def render_controller_config(config: ControllerConfig, interface: Any = None,
+                             index_macro: Callable[[str], str] | None = None) -> str:
     """Text of ``controller_config.h`` for ``config``.
 
     Parameters
@@ -204,11 +264,15 @@ def render_controller_config(config: ControllerConfig, interface: Any = None) ->
     interface : object with ``state``, ``reference``, ``control`` (FMI names) and ``ranges``
         (``"arm"`` or ``"vector"``), e.g. the ``Interface`` of the pythonfmu controller slaves;
         None leaves out the FMI part (the controller math alone, as the tests build it).
+    index_macro : callable, optional
+        With ``interface``: the C index macro of an FMI name in ``model_variables.h``
+        (``fmu_export.native_variables.index_macro``; the export room owns the mangling).
     """
     check_supported(config)
     c = config
     lay = bank_layout(c)
     lo, up = _sigma_fractions(c)
+    it2 = c.fuzzy == "it2"
     on = {"leakage": c.leakage > 0, "theta_bound": c.theta_bound is not None,
           "u_max": c.u_max is not None, "dead_zone": c.dead_zone > 0}
     lines = [
@@ -228,8 +292,8 @@ def render_controller_config(config: ControllerConfig, interface: Any = None) ->
         f"#define CTL_SIGMA_LOWER_FRAC {_c_double(lo)}",
         f"#define CTL_SIGMA_UPPER_FRAC {_c_double(up)}",
         f"#define CTL_MF {_MF[c.mf]} /* {c.mf} */",
-        f"#define CTL_MEAN_SPREAD_FRAC {_c_double(0.1 if c.fuzzy == 'it2' else 0.0)}",
-        f"#define CTL_TRI_FOU {_c_double(0.2 if c.fuzzy == 'it2' else 0.0)}",
+        f"#define CTL_MEAN_SPREAD_FRAC {_c_double(MEAN_SPREAD_FRAC if it2 else 0.0)}",
+        f"#define CTL_TRI_FOU {_c_double(TRIANGLE_FOU if it2 else 0.0)}",
         f"#define CTL_TYPE_REDUCTION {_TYPE_REDUCTION.get(c.type_reduction, 1)} "
         f"/* {c.type_reduction if c.fuzzy == 'it2' else 'none (type-1)'} */",
         "",
@@ -243,6 +307,8 @@ def render_controller_config(config: ControllerConfig, interface: Any = None) ->
         f"#define CTL_DEAD_ZONE_ON {int(on['dead_zone'])}",
         f"#define CTL_DEAD_ZONE {_c_double(c.dead_zone)}",
         f"#define CTL_ON_INVALID_HOLD {int(c.on_invalid == 'hold')}",
+        "",
+        *_inert_lines(c, getattr(interface, "ranges", "vector")),
         "",
         "/* the fuzzy bank (bank.py layout): F, G, then a[1..p], b[1..p] */",
         f"#define CTL_N_BANK_INPUTS {c.n * c.p + c.p}",
@@ -263,7 +329,10 @@ def render_controller_config(config: ControllerConfig, interface: Any = None) ->
         "",
     ]
     if interface is not None:
-        lines += _interface_lines(c, interface) + [""]
+        if index_macro is None:
+            raise ValueError("an interface needs index_macro, the C index macro of an FMI name "
+                             "(fmu_export.native_variables.index_macro: the one mangling)")
+        lines += _interface_lines(c, interface, index_macro) + [""]
     else:
         lines += ["#define CTL_HAS_INTERFACE 0", ""]
     lines += ["#endif /* FMU_CONTROLLER_CONTROLLER_CONFIG_H */", ""]

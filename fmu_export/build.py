@@ -1,11 +1,14 @@
 """Building the project's pythonfmu FMUs, and the build cache.
 
-Owns the table of standard FMUs (:data:`STANDARD_FMUS`), :func:`build_fmu` (one FMU: bundle,
-pythonfmu's builder, the project's export library compiled for it in place of pythonfmu's
-binaries, deterministic rewrite), :func:`build_all`, and the cache that rebuilds only what
-changed: :func:`source_hash` (what a fresh build would record), :func:`recorded_source_hash`
-(what a built FMU records), :func:`outdated` and :func:`ensure_built` (rebuild in a child
-process). ``build_fmus.py`` is the command line over this module.
+Owns the table of standard FMUs (:data:`STANDARD_FMUS`: each FMU's slave class of
+:mod:`fmu_export.fmu_slaves`, whose variables come from the FMU's declaration in the model
+package it ships), :func:`build_fmu` (one FMU: bundle, pythonfmu's builder, the project's
+export library compiled for it in place of pythonfmu's binaries, deterministic rewrite),
+:func:`build_all`, and the cache that rebuilds only what changed, with one staleness rule for
+both kinds (the hash an FMU records against the one a fresh build would record):
+:func:`source_hash`, :func:`recorded_source_hash`, :func:`outdated`, :func:`ensure_built`, and
+the one build entry of every cache and campaign, :func:`build_in_child` (``build_fmus.py`` in
+a child process). ``build_fmus.py`` is the command line over this module.
 
 Builds are reproducible: the GUID and the unique package name derive from the source hash, the
 modelDescription carries no timestamp, and the archive is rewritten deterministically
@@ -28,31 +31,30 @@ from .archive import rewrite_archive
 from .bundle import ROOT, script_text, source_digest, stage_bundle, versions
 from .python_export_library import compile_export_library
 
-__all__ = ["STANDARD_FMUS", "build_all", "build_config_fmus", "build_fmu", "ensure_built",
+__all__ = ["STANDARD_FMUS", "build_all", "build_config_fmus", "build_fmu", "build_in_child",
+           "ensure_built",
            "load_toml", "outdated", "recorded_source_hash", "source_hash"]
 
 #: The export code every pythonfmu FMU ships (not the native glue).
-_EXPORT = "fmu_export:__init__.py,model_description.py,pythonfmu_adapter.py"
+_EXPORT = ("fmu_export:__init__.py,model_description.py,pythonfmu_adapter.py,declaration.py,"
+           "fmu_slaves.py")
+#: The module of the pythonfmu slave classes (the FMI side of every FMU).
+_SLAVES = "fmu_export.fmu_slaves"
 
-#: Name -> (slave class in its module, packages shipped, module holding the class).
-#: A package entry "pkg" ships every .py file of pkg; "pkg:a.py,b.py" only those files.
+#: Name -> (slave class in :mod:`fmu_export.fmu_slaves`, packages shipped, module holding the
+#: class). A package entry "pkg" ships every .py file of pkg; "pkg:a.py,b.py" only those
+#: files. Each FMU's variables come from its declaration in the model package it ships.
 STANDARD_FMUS: dict[str, tuple[str, tuple[str, ...], str]] = {
-    "IT2AFSTC": ("IT2AFSTC", (_EXPORT, "fmu_controller"), "fmu_controller.fmu_slaves"),
-    "FSTC": ("FSTC", (_EXPORT, "fmu_controller"), "fmu_controller.fmu_slaves"),
-    "FSMC": ("FSMC", (_EXPORT, "fmu_controller"), "fmu_controller.fmu_slaves"),
-    # presets beyond the paper (issue 13)
-    "IT2AFSTCsmooth": ("IT2AFSTCsmooth", (_EXPORT, "fmu_controller"),
-                       "fmu_controller.fmu_slaves"),
-    "IT2AFSTCsmoothnoise": ("IT2AFSTCsmoothnoise", (_EXPORT, "fmu_controller"),
-                            "fmu_controller.fmu_slaves"),
-    "IT2AFSTCrobustG": ("IT2AFSTCrobustG", (_EXPORT, "fmu_controller"),
-                        "fmu_controller.fmu_slaves"),
-    "TwoLinkArm": ("TwoLinkArm", (_EXPORT, "fmu_plant"), "fmu_plant.fmu_slaves"),
-    "Reference": ("Reference", (_EXPORT, "fmu_plant"), "fmu_plant.fmu_slaves"),
-    "Sensor": ("Sensor", (_EXPORT, "fmu_plant"), "fmu_plant.fmu_slaves"),
+    name: (name, (_EXPORT, pkg), _SLAVES) for name, pkg in (
+        ("IT2AFSTC", "fmu_controller"), ("FSTC", "fmu_controller"), ("FSMC", "fmu_controller"),
+        # presets beyond the paper (issue 13)
+        ("IT2AFSTCsmooth", "fmu_controller"), ("IT2AFSTCsmoothnoise", "fmu_controller"),
+        ("IT2AFSTCrobustG", "fmu_controller"),
+        ("TwoLinkArm", "fmu_plant"), ("Reference", "fmu_plant"), ("Sensor", "fmu_plant"))
 }
 
 _NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,63}$")
+_LEGACY_MODULES = ("fmu_controller.fmu_slaves", "fmu_plant.fmu_slaves")
 
 
 def load_toml(path: str | Path) -> dict[str, Any]:
@@ -67,13 +69,11 @@ def load_toml(path: str | Path) -> dict[str, Any]:
 
 def _validate_generic(config: dict[str, Any]) -> None:
     """Fail early (at build time) on a configuration the generic controller rejects."""
-    sys.path.insert(0, str(ROOT))
-    try:
-        from fmu_controller.fmu_slaves import validate_generic_config
+    from fmu_controller.declaration import validate_generic_config
 
-        validate_generic_config(config)
-    finally:
-        sys.path.remove(str(ROOT))
+    from .model_description import UNIT_DEFINITIONS
+
+    validate_generic_config(config, UNIT_DEFINITIONS)
 
 
 def build_fmu(name: str, out: str | Path, cls: str | None = None,
@@ -84,12 +84,13 @@ def build_fmu(name: str, out: str | Path, cls: str | None = None,
     Parameters
     ----------
     name : str
-        FMU name = model identifier = slave class name (letters, digits, underscore).
+        FMU name = model identifier (letters, digits, underscore).
     out : path
         Output folder (created).
     cls, packages, module : optional
-        Base slave class, shipped packages and the module holding the class; default from
-        :data:`STANDARD_FMUS`, or the generic controller when ``config`` is given.
+        Base slave class (of :mod:`fmu_export.fmu_slaves`), shipped packages and the module
+        holding the class; default from :data:`STANDARD_FMUS`, or the generic controller
+        when ``config`` is given (``cls="GenericReference"``: its reference).
     config : dict, optional
         Generic controller configuration (the parsed TOML, see the README): builds a
         ``GenericController`` FMU.
@@ -103,10 +104,12 @@ def build_fmu(name: str, out: str | Path, cls: str | None = None,
                            "FMU's bundled copy?); build FMUs in a fresh process")
     if not _NAME_RE.match(name):
         raise ValueError(f"FMU name {name!r} must match {_NAME_RE.pattern}")
+    if module in _LEGACY_MODULES:  # the slaves' old home in the model packages
+        module = _SLAVES
     if config is not None:
         cls = cls or "GenericController"
         packages = packages or STANDARD_FMUS["IT2AFSTC"][1]
-        module = module or "fmu_controller.fmu_slaves"
+        module = module or _SLAVES
     else:
         if name not in STANDARD_FMUS and cls is None:
             raise ValueError(f"unknown FMU {name!r}; known: {sorted(STANDARD_FMUS)}")
@@ -159,8 +162,7 @@ def build_config_fmus(name: str, out: str | Path, config: dict[str, Any],
     paths = [build_fmu(name, out, config=config)]
     if reference:
         paths.append(build_fmu(f"{name}Reference", out, cls="GenericReference",
-                               packages=STANDARD_FMUS["Reference"][1],
-                               module="fmu_plant.fmu_slaves", config=config))
+                               packages=STANDARD_FMUS["Reference"][1], config=config))
     return paths
 
 
@@ -189,18 +191,36 @@ def outdated(out: str | Path, names: list[str] | None = None) -> list[str]:
             if recorded_source_hash(out / f"{n}.fmu") != source_hash(n)]
 
 
+def build_in_child(out: str | Path, names: list[str], native: bool = False,
+                   fmi_version: int = 2, timeout: float = 900.0,
+                   platforms: list[str] | None = None) -> None:
+    """The one build entry of the caches: ``build_fmus.py --out OUT --only NAMES`` (with
+    ``native``: ``--native --fmi V [--platforms P,...]``) in a child process (a process that
+    has loaded a pythonfmu FMU imports the FMU's own pythonfmu copy, which cannot build; a
+    build never shares the caller's interpreter state). RuntimeError with the child's last
+    error line."""
+    import subprocess
+
+    cmd = [sys.executable, str(ROOT / "build_fmus.py"), "--out", str(out), "--only", *names]
+    if native:
+        cmd[2:2] = ["--native", "--fmi", str(fmi_version)]
+        if platforms:
+            cmd[2:2] = ["--platforms", ",".join(platforms)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=timeout)
+    if proc.returncode != 0:
+        lines = (proc.stderr.strip() or proc.stdout.strip()).splitlines()
+        kind = "native " if native else ""
+        raise RuntimeError(f"building the {kind}{', '.join(names)} failed: "
+                           f"{lines[-1] if lines else proc.returncode}")
+
+
 def ensure_built(out: str | Path, names: list[str] | None = None) -> list[Path]:
-    """Build the standard FMUs of ``names`` that are missing from ``out`` or stale, in a child
-    process (a process that has loaded one of these FMUs imports the FMU's own pythonfmu copy,
-    which cannot build). Returns the FMUs that were (re)built."""
+    """Build the standard FMUs of ``names`` that are missing from ``out`` or stale
+    (:func:`outdated`), in a child process (:func:`build_in_child`). Returns the FMUs that
+    were (re)built."""
     todo = outdated(out, names)
     if todo:
-        import subprocess
-
-        proc = subprocess.run([sys.executable, str(ROOT / "build_fmus.py"), "--out", str(out),
-                               "--only", *todo], capture_output=True, text=True)
-        if proc.returncode != 0:
-            raise RuntimeError(f"building {', '.join(todo)} failed: {proc.stderr.strip()}")
+        build_in_child(out, todo)
     return [Path(out) / f"{n}.fmu" for n in todo]
 
 

@@ -29,7 +29,7 @@ ROOT = Path(__file__).resolve().parent.parent
 BUILD_CODE = (ROOT / "build_fmus.py", ROOT / "fmu_export" / "bundle.py",
               ROOT / "fmu_export" / "archive.py", ROOT / "fmu_export" / "build.py",
               ROOT / "fmu_export" / "python_export_library.py",
-              ROOT / "fmu_export" / "c" / "fmi2_python_slave.c")
+              *sorted((ROOT / "fmu_export" / "c").glob("fmi2_python_slave*.[ch]")))
 
 
 def package_files(package: str) -> list[Path]:

@@ -1,12 +1,14 @@
 """The model description of a project FMU, rendered from its variable table (FMI 2.0).
 
 Owns the declarative variable table (:class:`Var`: type, causality, variability, initial,
-unit, min/max, output dependencies), the unit table (:data:`UNIT_DEFINITIONS`) and
-:func:`render_model_description`, which writes a complete, deterministic
+unit, min/max, output dependencies, inert), the unit table (:data:`UNIT_DEFINITIONS`), the one
+formatting of reals (:func:`format_real`), what every FMU states (author, license, version,
+log categories) and :func:`render_model_description`, which writes a complete, deterministic
 ``modelDescription.xml`` element (UnitDefinitions, LogCategories, DefaultExperiment,
 VendorAnnotations with the build record, ModelVariables, ModelStructure Outputs and
-InitialUnknowns with dependencies). Pure Python: no pythonfmu, no model code, so every backend
-(the pythonfmu adapter today, the native FMUs' generator) shares one rendering.
+InitialUnknowns with dependencies). Pure Python: no pythonfmu, no model code, so both kinds
+(the pythonfmu slaves, the native FMUs' generator) share one rendering of a declaration
+(:mod:`fmu_export.declaration`).
 """
 
 from __future__ import annotations
@@ -16,7 +18,8 @@ from dataclasses import dataclass
 from typing import Any
 from xml.etree.ElementTree import Element, SubElement
 
-__all__ = ["UNIT_DEFINITIONS", "Var", "render_model_description"]
+__all__ = ["AUTHOR", "LICENSE", "LOG_CATEGORIES", "UNIT_DEFINITIONS", "VERSION", "Var",
+           "format_real", "format_value", "render_model_description"]
 
 #: SI base-unit exponents of the units the slaves use (FMI 2.0 ``<BaseUnit>`` attributes).
 UNIT_DEFINITIONS: dict[str, dict[str, int]] = {
@@ -36,6 +39,26 @@ UNIT_DEFINITIONS: dict[str, dict[str, int]] = {
 }
 
 _TYPES = ("Real", "Integer", "Boolean", "String")
+
+#: The author, license and model version every project FMU states (both kinds).
+AUTHOR = "it2afstc-fmu contributors"
+LICENSE = "MIT"
+VERSION = "0.1.0"
+
+#: The log categories of every project FMU (both kinds).
+LOG_CATEGORIES: dict[str, str] = {
+    "logStatusWarning": "Log messages with fmi2Warning status.",
+    "logStatusDiscard": "Log messages with fmi2Discard status.",
+    "logStatusError": "Log messages with fmi2Error status.",
+    "logStatusFatal": "Log messages with fmi2Fatal status.",
+    "logAll": "Log all messages.",
+}
+
+
+def format_real(value: float) -> str:
+    """A real as the model descriptions and the C tables write it: the shortest text that
+    reads back as the same double (``repr``)."""
+    return repr(float(value))
 
 
 @dataclass
@@ -64,6 +87,8 @@ class Var:
         empty default means no direct feedthrough (the output changes only in doStep).
     init_depends : sequence of str, optional
         For calculated outputs: the parameters they are computed from at initialization.
+    inert : bool, optional
+        The parameter has no effect in this configuration (a change is refused or logged).
     """
 
     name: str
@@ -78,6 +103,7 @@ class Var:
     max: float | None = None
     depends: Sequence[str] = ()
     init_depends: Sequence[str] | None = None
+    inert: bool = False
 
     def __post_init__(self) -> None:
         if self.type not in _TYPES:
@@ -95,8 +121,9 @@ class Var:
             raise ValueError(f"Var {self.name}: only Real variables can be continuous")
         if self.causality == "output" and self.initial is None:
             self.initial = "exact"
-        if self.unit is not None and self.unit not in UNIT_DEFINITIONS:
-            raise ValueError(f"Var {self.name}: unit {self.unit!r} not in UNIT_DEFINITIONS")
+        if self.unit is not None and not (isinstance(self.unit, str) and self.unit):
+            raise ValueError(f"Var {self.name}: unit must be a non-empty string, got "
+                             f"{self.unit!r}")
 
     def coerce(self, value: Any) -> Any:
         """Convert a value coming from the host to this variable's Python type (never raises)."""
@@ -112,10 +139,10 @@ class Var:
             return float("nan") if self.type == "Real" else value
 
 
-def _fmt(value: Any, type_: str) -> str:
-    """Render a start/min/max value for the XML (floats with round-trip precision)."""
+def format_value(value: Any, type_: str) -> str:
+    """Render a start/min/max value for the XML (reals by :func:`format_real`)."""
     if type_ == "Real":
-        return repr(float(value))
+        return format_real(value)
     if type_ == "Integer":
         return str(int(value))
     if type_ == "Boolean":
@@ -127,7 +154,7 @@ def render_model_description(
     specs: Sequence[Var], *, model_name: str, guid: str, description: str, author: str,
     version: str, license: str, generation_tool: str, cosim_options: Mapping[str, Any],
     log_categories: Mapping[str, str], experiment: tuple[float, float, float],
-    build: Mapping[str, Any],
+    build: Mapping[str, Any], units: Mapping[str, Mapping[str, int]] | None = None,
 ) -> Element:
     """Complete, deterministic ``fmiModelDescription`` element (no timestamp, GUID given).
 
@@ -145,7 +172,10 @@ def render_model_description(
         The ``<DefaultExperiment>``.
     build : mapping
         The build record, rendered into ``VendorAnnotations/Tool[@name='it2afstc-fmu']/Build``.
+    units : mapping, optional
+        Unit definitions beyond :data:`UNIT_DEFINITIONS` (a TOML's ``[fmu.units]``).
     """
+    table = {**UNIT_DEFINITIONS, **(units or {})}
     attrib = {
         "fmiVersion": "2.0",
         "modelName": model_name,
@@ -170,7 +200,7 @@ def render_model_description(
         ud = SubElement(root, "UnitDefinitions")
         for u in units:
             ue = SubElement(ud, "Unit", {"name": u})
-            SubElement(ue, "BaseUnit", {k: str(e) for k, e in UNIT_DEFINITIONS[u].items()})
+            SubElement(ue, "BaseUnit", {k: str(e) for k, e in table[u].items()})
 
     cats = SubElement(root, "LogCategories")
     for cat, desc in log_categories.items():
@@ -178,7 +208,8 @@ def render_model_description(
 
     t0, t1, dt = experiment
     SubElement(root, "DefaultExperiment",
-               {"startTime": repr(t0), "stopTime": repr(t1), "stepSize": repr(dt)})
+               {"startTime": format_real(t0), "stopTime": format_real(t1),
+                "stepSize": format_real(dt)})
 
     va = SubElement(root, "VendorAnnotations")
     tool = SubElement(va, "Tool", {"name": "it2afstc-fmu"})
@@ -200,11 +231,11 @@ def render_model_description(
         if s.unit:
             t_attrib["unit"] = s.unit
         if s.min is not None:
-            t_attrib["min"] = _fmt(s.min, s.type)
+            t_attrib["min"] = format_value(s.min, s.type)
         if s.max is not None:
-            t_attrib["max"] = _fmt(s.max, s.type)
+            t_attrib["max"] = format_value(s.max, s.type)
         if s.start is not None and not (s.causality == "output" and s.initial == "calculated"):
-            t_attrib["start"] = _fmt(s.start, s.type)
+            t_attrib["start"] = format_value(s.start, s.type)
         SubElement(sv, s.type, t_attrib)
 
     ms = SubElement(root, "ModelStructure")

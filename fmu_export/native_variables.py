@@ -1,10 +1,11 @@
-"""The variable table of a native FMU, generated from its FMI 2.0 model description.
+"""The variable table of a native FMU, generated from its declaration.
 
 A native FMU has the same variables (names, value references, causalities, variabilities,
-start values) as the pythonfmu FMU of the same name; the model description is the contract, so
-the C side is generated from it: ``model_variables.h`` (counts, and one index macro per
-variable into the value array of its type) and ``model_variables.c`` (the table the glue looks
-value references up in, and the start values).
+start values) as the pythonfmu FMU of the same name: both come from the FMU's declaration
+(:func:`declared_variables`; :func:`parse_variables` reads the same from an FMI 2.0 model
+description), and the C side is generated from it: ``model_variables.h`` (counts, and one
+index macro per variable into the value array of its type) and ``model_variables.c`` (the table
+the glue looks value references up in, and the start values).
 
 Index macros: a type prefix (``R_`` Real, ``I_`` Integer, ``B_`` Boolean, ``S_`` String) and
 the name with every character outside ``[A-Za-z0-9_]`` turned into ``_`` and trailing ``_``
@@ -17,10 +18,15 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 from xml.etree import ElementTree as ET
 
-__all__ = ["NativeVariable", "parse_variables", "variables_header", "variables_source"]
+from .model_description import format_real
+
+__all__ = ["NativeVariable", "declared_variables", "index_macro", "mangle", "parse_variables",
+           "variables_header", "variables_source"]
 
 _TYPES = {"Real": ("MODEL_REAL", "R"), "Integer": ("MODEL_INTEGER", "I"),
           "Boolean": ("MODEL_BOOLEAN", "B"), "String": ("MODEL_STRING", "S")}
@@ -45,8 +51,34 @@ class NativeVariable:
     start: float | int | bool | str | None
 
 
-def _mangle(name: str) -> str:
+def mangle(name: str) -> str:
+    """The C identifier stem of an FMI name (the one mangling of the project):
+    ``gamma_g[1,2]`` -> ``gamma_g_1_2``."""
     return re.sub(r"[^A-Za-z0-9_]", "_", name).rstrip("_")
+
+
+def index_macro(name: str, type_prefix: str = "R") -> str:
+    """The index macro of an FMI name in ``model_variables.h``: ``R_gamma_g_1_2``."""
+    return f"{type_prefix}_{mangle(name)}"
+
+
+def declared_variables(variables: Sequence[Any]) -> list[NativeVariable]:
+    """The native table of declared variables (``fmu_export.model_description.Var``, in
+    value-reference order): value reference = position, index = position among its type."""
+    counts = dict.fromkeys(_TYPES, 0)
+    out: list[NativeVariable] = []
+    for vr, v in enumerate(variables):
+        if v.causality not in _CAUSALITY or v.variability not in _VARIABILITY:
+            raise ValueError(f"variable {v.name!r}: causality {v.causality!r} / "
+                             f"variability {v.variability!r} not supported")
+        start = None if v.start is None or (v.causality == "output"
+                                            and v.initial == "calculated") else v.start
+        if start is not None:
+            start = {"Real": float, "Integer": int, "Boolean": bool, "String": str}[v.type](start)
+        out.append(NativeVariable(v.name, vr, v.type, counts[v.type], v.causality,
+                                  v.variability, start))
+        counts[v.type] += 1
+    return out
 
 
 def parse_variables(model_description: bytes | str) -> list[NativeVariable]:
@@ -96,7 +128,7 @@ def _index_macros(variables: list[NativeVariable]) -> list[str]:
     arrays: dict[tuple[str, str], list[tuple[tuple[int, ...], NativeVariable]]] = {}
     for v in variables:
         prefix = _TYPES[v.type][1]
-        define(f"{prefix}_{_mangle(v.name)}", v.index, v.name)
+        define(f"{prefix}_{mangle(v.name)}", v.index, v.name)
         m = _ARRAY_RE.match(v.name)
         if m:
             idx = tuple(int(i) for i in m.group(2).split(","))
@@ -108,8 +140,8 @@ def _index_macros(variables: list[NativeVariable]) -> list[str]:
         shape = tuple(max(e[0][d] for e in ordered) for d in range(len(ordered[0][0])))
         if contiguous and math.prod(shape) == len(ordered) and ordered[0][0] == (1,) * len(shape):
             prefix = _TYPES[type_][1]
-            define(f"{prefix}_{_mangle(base)}", first, base + "[...]")
-            define(f"{prefix}_{_mangle(base)}_LEN", len(ordered), base + "[...] length")
+            define(f"{prefix}_{mangle(base)}", first, base + "[...]")
+            define(f"{prefix}_{mangle(base)}_LEN", len(ordered), base + "[...] length")
     return lines
 
 
@@ -148,7 +180,7 @@ def _c_real(x: float) -> str:
         return "(0.0 / 0.0)"
     if math.isinf(x):
         return "(1.0 / 0.0)" if x > 0 else "(-1.0 / 0.0)"
-    return repr(float(x))
+    return format_real(x)
 
 
 def variables_source(variables: list[NativeVariable]) -> str:

@@ -1,9 +1,13 @@
-"""Compile the project's FMI 2.0 export library for Python slaves (``c/fmi2_python_slave.c``).
+"""Compile the project's FMI 2.0 export library for Python slaves (``c/fmi2_python_slave*.c``).
 
 The pythonfmu FMUs ship this library as ``binaries/linux64/<modelIdentifier>.so`` in place of
 pythonfmu 0.7.0's own export library, which finalised the interpreter from a library destructor
 at process exit and so aborted hosts after their work was done (issue 15). The slaves are still
 written against pythonfmu's ``Fmi2Slave`` (see ``fmi2_python_slave.c`` for the calls it makes).
+The library is two C files (``SOURCES``): the FMI 2.0 glue (``fmi2_python_slave.c``: the fmi2*
+functions, the life cycle, statuses, logging, FMU states) and the interpreter embedding
+(``fmi2_python_slave_python.c``: finding and starting CPython, the GIL, the slave's methods,
+exceptions), sharing ``fmi2_python_slave.h``.
 
 The library does not link libpython: it uses the host process's CPython when there is one and
 otherwise loads the build interpreter's libpython (path recorded here at compile time, then the
@@ -21,10 +25,16 @@ import sys
 import sysconfig
 from pathlib import Path
 
-__all__ = ["SOURCE", "compile_export_library", "fmi_headers", "libpython_path"]
+__all__ = ["HEADER", "SOURCE", "SOURCES", "compile_export_library", "fmi_headers",
+           "libpython_path"]
 
-#: The C source of the export library.
-SOURCE = Path(__file__).resolve().parent / "c" / "fmi2_python_slave.c"
+_C_DIR = Path(__file__).resolve().parent / "c"
+#: The C source of the export library's FMI glue (the file with the fmi2* functions).
+SOURCE = _C_DIR / "fmi2_python_slave.c"
+#: Every C source compiled into the export library: the FMI glue, the interpreter embedding.
+SOURCES = (SOURCE, _C_DIR / "fmi2_python_slave_python.c")
+#: The header both sources share.
+HEADER = _C_DIR / "fmi2_python_slave.h"
 _IDENT_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,63}$")
 _CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall", "-Wextra",
            "-Werror")
@@ -107,10 +117,11 @@ def compile_export_library(model_identifier: str, out_dir: str | Path,
            f"-DPYSLAVE_PY_VERSION={_c_string(version)}",
            # reproducible: no build path in the binary, no build id
            f"-ffile-prefix-map={SOURCE.parent}=.", "-Wl,--build-id=none",
-           str(SOURCE), "-ldl", "-o", str(dest)]
+           *(str(src) for src in SOURCES), "-ldl", "-o", str(dest)]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     if proc.returncode != 0:
-        raise RuntimeError(f"compiling {SOURCE.name} for {model_identifier} failed:\n"
+        raise RuntimeError(f"compiling {', '.join(s.name for s in SOURCES)} for "
+                           f"{model_identifier} failed:\n"
                            f"{proc.stderr.strip()}")
     return dest
 

@@ -12,11 +12,12 @@ module holds everything that is about pythonfmu and nothing about the models:
   host should not have made (a value reference of another type or unknown, a set or doStep
   FMI forbids in the current state, a step size that is not > 0, bytes or a state that are not
   a state of this FMU) raises :class:`FmiCallError` *before anything changes*: fmi2Error, the
-  instance unchanged and healthy (nothing latched). A model failure (a bad input or parameter
-  value, a failing computation) is a discard: :meth:`FmiAdapter.do_step` validates and
-  catches everything, logs a message naming the variable and the value through the FMI
-  logger *and* on stderr, latches the failure and returns False (fmi2Discard) now and at
-  every later step;
+  instance unchanged and healthy (nothing latched); a bad parameter value makes
+  exitInitializationMode raise it (fmi2Error, then only fmi2Reset or fmi2FreeInstance, as the
+  native FMUs). A model failure (a bad input value, a failing computation) is a discard:
+  :meth:`FmiAdapter.do_step` validates and catches everything, logs a message naming the
+  variable and the value through the FMI logger *and* on stderr, latches the failure and
+  returns False (fmi2Discard) now and at every later step;
 * real FMU state: :meth:`FmiAdapter._get_fmu_state` / :meth:`FmiAdapter._set_fmu_state` save
   and restore every variable and the model's internal state (learned parameters, integrators)
   as a deep, JSON-safe copy (pythonfmu's default keeps a reference to live objects and saves
@@ -40,7 +41,15 @@ from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real, String
 
-from .model_description import _TYPES, UNIT_DEFINITIONS, Var, render_model_description
+from .model_description import (
+    _TYPES,
+    AUTHOR,
+    LICENSE,
+    UNIT_DEFINITIONS,
+    VERSION,
+    Var,
+    render_model_description,
+)
 
 __all__ = [
     "UNIT_DEFINITIONS",
@@ -52,6 +61,22 @@ __all__ = [
     "check_positive",
     "check_nonnegative",
 ]
+
+
+def _is_real(value: Any) -> bool:
+    """A JSON number (int or float, not a bool)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _json_type_ok(type_: str, value: Any) -> bool:
+    """``value`` (decoded from a state's JSON) has the JSON type of an FMI ``type_`` value."""
+    if type_ == "Real":
+        return _is_real(value)
+    if type_ == "Integer":
+        return isinstance(value, int) and not isinstance(value, bool)
+    if type_ == "Boolean":
+        return isinstance(value, bool)
+    return isinstance(value, str)
 
 
 class FmuFailure(Exception):
@@ -132,8 +157,8 @@ class FmiAdapter(Fmi2Slave):
     }
     #: (startTime, stopTime, stepSize) of the DefaultExperiment.
     fmu_experiment: ClassVar[tuple[float, float, float]] = (0.0, 20.0, 1e-3)
-    fmu_author: ClassVar[str] = "it2afstc-fmu contributors"
-    fmu_license: ClassVar[str] = "MIT"
+    fmu_author: ClassVar[str] = AUTHOR
+    fmu_license: ClassVar[str] = LICENSE
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
@@ -142,7 +167,7 @@ class FmiAdapter(Fmi2Slave):
             self.guid = self.fmu_guid
         if self.fmu_description is not None:
             self.description = self.fmu_description
-        self.version = self.fmu_build.get("version", "0.1.0")
+        self.version = self.fmu_build.get("version", VERSION)
         self.author = self.fmu_author
         self.license = self.fmu_license
         self.modelName = type(self).__name__
@@ -374,9 +399,15 @@ class FmiAdapter(Fmi2Slave):
                 )
 
     def _check_settable(self, spec: Var) -> None:
-        """:class:`FmiCallError` for a set FMI forbids once the model runs (FMI 2.0 CS state
-        machine: after initialization only inputs and tunable parameters may be set)."""
-        if self.phase != "running" or spec.causality == "input":
+        """:class:`FmiCallError` for a set this FMU refuses: an output or local at any time
+        (as the native FMUs), and once the model runs anything but inputs and tunable
+        parameters (FMI 2.0 CS state machine)."""
+        if spec.causality == "input":
+            return
+        if spec.causality != "parameter" and self.phase != "running":  # as the native FMUs
+            raise FmiCallError(f"{spec.name} is an {spec.causality}; setting it is not allowed "
+                               "(only inputs and parameters); nothing was written")
+        if self.phase != "running":
             return
         if spec.causality != "parameter":
             raise FmiCallError(f"{spec.name} is an {spec.causality}; setting it after "
@@ -441,8 +472,10 @@ class FmiAdapter(Fmi2Slave):
     def exit_initialization_mode(self) -> None:  # noqa: D102
         try:
             self._initialize()
-        except Exception as exc:  # noqa: BLE001
-            self._note_failure(f"initialization failed: {exc}")
+        except Exception as exc:  # noqa: BLE001 - a bad parameter: fmi2Error, as the native FMUs
+            raise FmiCallError(f"{type(self).__name__} instance '{self.instance_name}': "
+                               f"initialization failed: {exc}; the instance accepts fmi2Reset "
+                               "or fmi2FreeInstance") from None
         self.phase = "running"
 
     def do_step(self, current_time: float, step_size: float) -> bool:
@@ -460,18 +493,39 @@ class FmiAdapter(Fmi2Slave):
         if not (math.isfinite(step_size) and step_size > 0.0):
             raise FmiCallError(f"doStep at t = {current_time!r}: communication step size "
                                f"{step_size!r} is out of range: must be finite and > 0")
+        if not math.isfinite(current_time + step_size):  # as the native FMUs
+            raise FmiCallError(f"doStep: currentCommunicationPoint + communicationStepSize = "
+                               f"{current_time!r} + {step_size!r} = "
+                               f"{current_time + step_size!r} is not finite")
         if self.failed is not None:
             self._note_failure(f"step at t = {current_time!r} refused: the instance failed earlier "
                                f"({self.failed})")
             return False
         try:
             self._step(current_time, step_size)
+            self._check_outputs()
             return True
-        except FmuFailure as exc:
+        except (FmuFailure, ValueError) as exc:  # a model failure, named by the model
             self._note_failure(f"t = {current_time!r}: {exc}")
         except Exception as exc:  # noqa: BLE001 - never let anything escape to pythonfmu
             self._note_failure(f"t = {current_time!r}: {type(exc).__name__}: {exc}")
         return False
+
+    def _check_outputs(self) -> None:
+        """An OK step leaves every Real output finite (FmuFailure naming the first that is
+        not: the step is a discard, latched, as in the native FMUs)."""
+        for name in self._real_outputs:
+            x = self.v[name]
+            if not math.isfinite(x):
+                raise FmuFailure(f"the step left output {name} = {x!r}, not finite")
+
+    @property
+    def _real_outputs(self) -> list[str]:
+        names = self.__dict__.get("_real_output_names")
+        if names is None:
+            names = [s.name for s in self.specs if s.causality == "output" and s.type == "Real"]
+            self.__dict__["_real_output_names"] = names
+        return names
 
     def terminate(self) -> None:  # noqa: D102
         self.phase = "terminated"
@@ -516,15 +570,14 @@ class FmiAdapter(Fmi2Slave):
         backup = self._get_fmu_state()
         try:
             st = json.loads(json.dumps(state))
-            values = {}
-            for name, value in st["v"].items():
-                spec = self.spec_by_name.get(name)
-                if spec is None:
-                    raise FmuFailure(f"state names unknown variable {name!r}")
-                values[name] = spec.coerce(value)
-            phase, failed, start = st["phase"], st["failed"], float(st["start_time"])
+            phase, failed, start = st["phase"], st["failed"], st["start_time"]
             if phase not in ("instantiated", "initialization", "running", "terminated"):
                 raise FmuFailure(f"unknown phase {phase!r}")
+            if failed is not None and not isinstance(failed, str):
+                raise FmuFailure(f"failed = {failed!r} is neither null nor a message")
+            if not (_is_real(start) and math.isfinite(start)):
+                raise FmuFailure(f"start_time = {start!r} is not a finite number")
+            values = self._state_values(st["v"], phase, failed)
             self.v.update(values)
             self.phase, self.failed, self.start_time = phase, failed, start
             self._grid_last = (None, None)
@@ -541,9 +594,38 @@ class FmiAdapter(Fmi2Slave):
             raise FmiCallError(f"setting the FMU state refused: {exc}; the instance keeps its "
                                "state") from None
 
+    def _state_values(self, v: Any, phase: str, failed: str | None) -> dict[str, Any]:
+        """The variable values of a state to set, checked: every name a variable of this FMU,
+        every value of its variable's JSON type, and, in a running or terminated state that has
+        not failed, every Real output and parameter finite (a successful initialization and an
+        OK step leave them so; before initialization the parameters, and the outputs computed
+        from them, are the host's, judged at initialization, as in the native FMUs; inputs are
+        the host's, judged by the next step)."""
+        if not isinstance(v, dict):
+            raise FmuFailure("the state's values are not a table")
+        healthy = failed is None and phase in ("running", "terminated")
+        values = {}
+        for name, value in v.items():
+            spec = self.spec_by_name.get(name)
+            if spec is None:
+                raise FmuFailure(f"state names unknown variable {name!r}")
+            if not _json_type_ok(spec.type, value):
+                raise FmuFailure(f"{name} = {value!r} is not a {spec.type} value")
+            if (healthy and spec.type == "Real" and spec.causality in ("output", "parameter")
+                    and not math.isfinite(value)):
+                raise FmuFailure(f"{name} = {value!r} is not finite in a state that has not "
+                                 "failed")
+            values[name] = spec.coerce(value)
+        return values
+
     # ------------------------------------------------------------------ model description
     def to_xml(self, model_options: dict[str, str] | None = None) -> Element:
         """Complete, deterministic modelDescription (no timestamp, GUID from the build)."""
+        return self._render(model_options)
+
+    def _render(self, model_options: dict[str, str] | None = None,
+                units: dict[str, dict[str, int]] | None = None) -> Element:
+        """The modelDescription of this slave's variables (``units``: extra definitions)."""
         opts = dict(self.fmu_options)
         for key, value in (model_options or {}).items():
             opts[key] = value
@@ -554,4 +636,4 @@ class FmiAdapter(Fmi2Slave):
             generation_tool=f"build_fmus.py with PythonFMU {self.fmu_build.get('pythonfmu', '')}"
             .strip(),
             cosim_options=opts, log_categories=self.log_categories,
-            experiment=self.fmu_experiment, build=self.fmu_build)
+            experiment=self.fmu_experiment, build=self.fmu_build, units=units)

@@ -18,6 +18,8 @@ H = 1e-3
 ARM_X = ["q[1]", "q[2]", "dq[1]", "dq[2]"]
 ARM_REF = ["q_ref[1]", "q_ref[2]", "dq_ref[1]", "dq_ref[2]", "ddq_ref[1]", "ddq_ref[2]"]
 U = ["u[1]", "u[2]"]
+#: The paper's printed plant on the arm FMU (whose own defaults are the nominal arm).
+PAPER_PLANT = {"coriolis_paper": True, "mass_variation": True, "disturbance": True}
 CTRL_OUT = ["u[1]", "u[2]", "s[1]", "s[2]", "e[1]", "e[2]", "gain_a[1]", "gain_a[2]",
             "gain_b[1]", "gain_b[2]", "sigma_min_G"]
 
@@ -118,8 +120,23 @@ class Host:
             return exc.status
 
     def free(self) -> None:
-        self.fmu.terminate()
+        from fmpy.fmi1 import FMICallException
+
+        try:  # refused (fmi2Error) after a failed initialization, as in the native FMUs
+            self.fmu.terminate()
+        except FMICallException:
+            pass
         self.fmu.fmi2FreeInstance(self.fmu.component)
+
+    def try_init(self, params: dict | None = None) -> int:
+        """init; return the status of the failing call (3: a refused parameter) or 0."""
+        from fmpy.fmi1 import FMICallException
+
+        try:
+            self.init(params)
+            return 0
+        except FMICallException as exc:
+            return exc.status
 
 
 def result(**kw) -> None:
@@ -144,7 +161,7 @@ def fmpy_loop(fmu_dir: str, ctrl_name: str, n_steps: int, jacobi: bool, params=N
     p = Host(fmu_dir, "TwoLinkArm", "Arm", logging=False)
     r = Host(fmu_dir, "Reference", "Reference", logging=False)
     c.init(ctrl_params)
-    p.init({"coriolis_paper": True, **(params or {})})
+    p.init({**PAPER_PLANT, **(params or {})})
     r.init()
     rows = []
     u_prev = c.get_reals(U)
@@ -243,7 +260,8 @@ def libcosim_loop(fmu_dir: str, ctrl_name: str, n_steps: int):
                        ("r", "Reference", "Reference")):
         idx[k] = ex.add_local_slave(CosimLocalSlave(fmu_path=str(Path(fmu_dir) / f"{n}.fmu"),
                                                     instance_name=inst))
-    ex.boolean_initial_value(idx["p"], vr["p"]["coriolis_paper"], True)
+    for name in PAPER_PLANT:  # the paper's plant (the arm FMU's defaults: the nominal arm)
+        ex.boolean_initial_value(idx["p"], vr["p"][name], True)
     for name in ARM_X:
         ex.connect_real_variables(idx["p"], vr["p"][name], idx["c"], vr["c"][name])
     for name in ARM_REF:
@@ -276,7 +294,7 @@ def fmpy_jacobi_rows(fmu_dir: str, ctrl_name: str, n_steps: int):
     p = Host(fmu_dir, "TwoLinkArm", "Arm", logging=False)
     r = Host(fmu_dir, "Reference", "Reference", logging=False)
     c.init()
-    p.init({"coriolis_paper": True})
+    p.init(PAPER_PLANT)
     r.init()
     rows = []
     for k in range(n_steps):
@@ -373,12 +391,12 @@ def sc_bad(fmu_dir: str) -> None:
 
     def ctrl_case(label, params=None, override=None, k_bad=3):
         h = Host(fmu_dir, "IT2AFSTC", label)
-        h.init(params)
-        statuses = []
+        statuses = [h.try_init(params)]
         for k in range(6):
             vals = ctrl_inputs(k)
             names = ARM_X + ARM_REF
-            h.set_reals(names, vals)
+            if statuses[0] == 0:  # after a refused parameter only reset or free is allowed
+                h.set_reals(names, vals)
             if override and k == k_bad:
                 for n, v in override.items():
                     h.set(n, v)
@@ -403,8 +421,7 @@ def sc_bad(fmu_dir: str) -> None:
     out["arm_nan_u"] = {"statuses": st, "messages": [m[2] for m in h.messages]}
     h.free()
     h = Host(fmu_dir, "TwoLinkArm", "arm_m1")
-    h.init({"m1": -2.0})
-    st = [h.step(0.0), h.step(H)]
+    st = [h.try_init({"m1": -2.0}), h.step(0.0), h.step(H)]
     out["arm_neg_m1"] = {"statuses": st, "messages": [m[2] for m in h.messages],
                          "q": h.get_reals(ARM_X)}
     h.free()
@@ -424,8 +441,7 @@ def sc_bad(fmu_dir: str) -> None:
     h.free()
     # logging off: the message still reaches stderr (checked by the test)
     h = Host(fmu_dir, "IT2AFSTC", "quiet", logging=False)
-    h.init({"gamma_g[1,2]": -3.0})
-    out["quiet"] = {"statuses": [h.step(0.0)]}
+    out["quiet"] = {"statuses": [h.try_init({"gamma_g[1,2]": -3.0}), h.step(0.0)]}
     h.free()
     result(**out)
 
@@ -594,10 +610,10 @@ def sc_float_clock(fmu_dir: str, ctrl_name: str = "IT2AFSTC", n: str = "20000") 
 def sc_sample_period(fmu_dir: str, ctrl_name: str, h: str, period: str = "") -> None:
     """A controller stepped at h (with sample_period = period when given): its warnings."""
     c = Host(fmu_dir, ctrl_name, "Controller", logging=True)
-    c.init({"sample_period": float(period)} if period else None)
+    init = c.try_init({"sample_period": float(period)} if period else None)
     for k in range(5):
         st = c.step(k * float(h), float(h))
-    result(status=st, warnings=[m for s, _, m in c.messages if s == 1])
+    result(status=st, init=init, warnings=[m for s, _, m in c.messages if s == 1])
 
 
 def sc_no_numpy(fmu_dir: str, name: str = "IT2AFSTC", logging: str = "0") -> None:
@@ -733,14 +749,14 @@ def sc_harden(fmu_dir: str) -> None:
     b.free()
     # a Reference whose finite parameters overflow its outputs
     h = Host(fmu_dir, "Reference", "huge")
-    h.init({"amplitude[1]": 1e308, "omega[1]": 1e308})
-    out["huge_reference"] = {"statuses": [h.step(0.0), h.step(H)],
+    out["huge_reference"] = {"statuses": [h.try_init({"amplitude[1]": 1e308, "omega[1]": 1e308}),
+                                          h.step(0.0), h.step(H)],
                              "messages": [m[2] for m in h.messages]}
     h.free()
     # the arm's substep: too small, and too many internal steps for a long step
     h = Host(fmu_dir, "TwoLinkArm", "tiny")
-    h.init({"substep": 1e-12})
-    out["tiny_substep"] = {"status": h.step(0.0), "messages": [m[2] for m in h.messages]}
+    out["tiny_substep"] = {"status": h.try_init({"substep": 1e-12}),
+                           "messages": [m[2] for m in h.messages]}
     h.free()
     h = Host(fmu_dir, "TwoLinkArm", "many")
     h.init({"substep": 1e-6})
@@ -790,7 +806,7 @@ def sc_sensor_loop(fmu_dir: str, ctrl_name: str, config: str, n: str, noise: str
     s = Host(fmu_dir, "Sensor", "Sensor", logging=False)
     r = Host(fmu_dir, "Reference", "Reference", logging=False)
     c.init(ctrl_params)
-    p.init({"coriolis_paper": True})
+    p.init(PAPER_PLANT)
     s.init({**sset, **dict(zip(ARM_X, p.get_reals(ARM_X)))})
     r.init()
     rows = []

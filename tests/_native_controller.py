@@ -2,7 +2,8 @@
 
 :func:`build_library` renders ``controller_config.h`` for a config, compiles the controller
 sources with the test-only shim ``tests/native_controller/shim.c`` into a shared library
-(``gcc -O2 -fPIC -Wall -Wextra -pedantic -Werror``) and :class:`NativeController` drives it:
+(``gcc -O2 -funroll-loops -fPIC -Wall -Wextra -pedantic -Werror``, the FMU build's
+optimisation) and :class:`NativeController` drives it:
 build from a config's tunable values, step, read every output and the whole state, and copy
 the state of a numpy :class:`~fmu_controller.controllers.Controller` into it.
 """
@@ -10,10 +11,8 @@ the state of a numpy :class:`~fmu_controller.controllers.Controller` into it.
 from __future__ import annotations
 
 import ctypes
-import importlib.util
 import json
 import subprocess
-import sys
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
@@ -23,14 +22,15 @@ from fmu_controller.config import ControllerConfig
 from fmu_controller.native_config import C_SOURCES, render_controller_config
 
 __all__ = ["ROOT", "C_DIR", "CFLAGS", "build_library", "NativeController", "flat_params",
+           "velocity_code",
            "slave_description", "write_model_headers", "build_model_library",
            "NativeModel"]
 
 ROOT = Path(__file__).resolve().parents[1]
 C_DIR = ROOT / "fmu_controller" / "c"
 SHIM = ROOT / "tests" / "native_controller" / "shim.c"
-CFLAGS = ["-std=c99", "-O2", "-fPIC", "-Wall", "-Wextra", "-pedantic", "-Werror",
-          "-ffp-contract=off"]
+CFLAGS = ["-std=c99", "-O2", "-funroll-loops", "-fPIC", "-Wall", "-Wextra", "-pedantic",
+          "-Werror", "-ffp-contract=off"]  # the native FMU build's optimisation flags
 
 _D = ctypes.POINTER(ctypes.c_double)
 
@@ -63,7 +63,16 @@ def flat_params(c: ControllerConfig) -> list[float]:
     return (_vec(c.lam, p) + _vec(c.gamma_f, p) + gg + _vec(c.gamma_a, p) + _vec(c.gamma_b, p)
             + _vec(c.alpha, p) + _vec(c.beta, p) + _vec(c.mu, p) + g0
             + _vec(c.state_radius, c.n * p) + _vec(c.s_radius, p)
-            + _vec(c.state_centre or (), c.n * p) + _vec(c.s_centre or (), p))
+            + _vec(c.state_centre or (), c.n * p) + _vec(c.s_centre or (), p)
+            + _vec(c.phi_values, p) + [float(c.g_floor), float(c.vel_tau),
+                                       float(c.diff_lipschitz)])
+
+
+def velocity_code(c: ControllerConfig) -> int:
+    """``ControllerParams.velocity`` (CTL_VELOCITY_*: the index in config.VELOCITY_SOURCES)."""
+    from fmu_controller.config import VELOCITY_SOURCES
+
+    return VELOCITY_SOURCES.index(c.velocity)
 
 
 def _arr(values) -> ctypes.Array:
@@ -90,9 +99,10 @@ class NativeController:
         lib.shim_time_steps.restype = ctypes.c_int
         lib.shim_time_steps.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_int, _D, _D,
                                         ctypes.c_double]
-        lib.shim_set_state.argtypes = [ctypes.c_void_p, _D, _D, _D, _D, ctypes.c_double,
+        lib.shim_set_state.argtypes = [ctypes.c_void_p, _D, _D, _D, _D, _D, ctypes.c_double,
                                        ctypes.c_int, ctypes.c_void_p]
-        lib.shim_init(self.buf, _arr(params))
+        lib.shim_init.argtypes = [ctypes.c_void_p, _D, ctypes.c_int]
+        lib.shim_init(self.buf, _arr(params), velocity_code(config))
         self._fail = (ctypes.c_double * 2)()
 
     def reset(self) -> None:
@@ -118,8 +128,11 @@ class NativeController:
                                                     ("gain_a", ga), ("gain_b", gb), ("z", z),
                                                     ("sign_s", sg), ("theta", th), ("rate", rt),
                                                     ("xi", xi), ("theta0", th0))}
+        vel = (ctypes.c_double * (3 * p))()
+        self.lib.shim_vel_out(self.buf, vel)
         out.update(t=sc[0], has_t=bool(sc[1]), sigma_min=sc[2], clipped_count=int(sc[3]),
-                   steps=int(sc[4]))
+                   steps=int(sc[4]), vel0=np.array(vel[:p]), vel1=np.array(vel[p:2 * p]),
+                   x_prev=np.array(vel[2 * p:]))
         return out
 
     def copy_state_from(self, ctrl, warm: bool = True) -> None:
@@ -139,8 +152,10 @@ class NativeController:
                     flat[2 * off + mr: 2 * off + 2 * mr] = m[1, off: off + mr]
             self._mask_buf = (ctypes.c_ubyte * flat.size)(*flat.tolist())
             mask_arg = ctypes.cast(self._mask_buf, ctypes.c_void_p)
+        vel = list(ctrl._vel0) + list(ctrl._vel1) + list(ctrl._x_prev)
         self.lib.shim_set_state(self.buf, _arr(ctrl.theta), _arr(ctrl._rate), _arr(ctrl._z),
-                                _arr(ctrl._sign_s), 0.0 if ctrl.t is None else float(ctrl.t),
+                                _arr(ctrl._sign_s), _arr(vel),
+                                0.0 if ctrl.t is None else float(ctrl.t),
                                 0 if ctrl.t is None else 1, mask_arg)
 
     def time_steps(self, n: int, x: np.ndarray, ref: np.ndarray, h: float) -> int:
@@ -155,20 +170,15 @@ EXPORT_C = ROOT / "fmu_export" / "c"
 
 
 def _native_variables():
-    """fmu_export.native_variables, loaded from its file (fmu_export may not be installed)."""
-    spec = importlib.util.spec_from_file_location(
-        "_native_variables", ROOT / "fmu_export" / "native_variables.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules.setdefault("_native_variables", mod)
-    spec.loader.exec_module(sys.modules["_native_variables"])
-    return sys.modules["_native_variables"]
+    """fmu_export.native_variables (the C variable table's generator)."""
+    from fmu_export import native_variables
+
+    return native_variables
 
 
 def _slave_module():
-    try:
-        from fmu_export import fmu_slaves  # the layout of issue 9
-    except ImportError:
-        from fmu_controller import fmu_slaves
+    from fmu_export import fmu_slaves
+
     return fmu_slaves
 
 
@@ -193,7 +203,8 @@ def write_model_headers(name: str, folder: Path, toml: dict | None = None) -> li
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "model_variables.h").write_text(nv.variables_header(variables, name, "{test}"))
     (folder / "model_variables.c").write_text(nv.variables_source(variables))
-    (folder / "controller_config.h").write_text(render_controller_config(cfg, iface))
+    (folder / "controller_config.h").write_text(
+        render_controller_config(cfg, iface, _native_variables().index_macro))
     return variables
 
 
@@ -202,6 +213,7 @@ def build_model_library(name: str, folder: Path, toml: dict | None = None) -> tu
     and the variables (``fmu_export.native_variables.NativeVariable``)."""
     variables = write_model_headers(name, folder, toml)
     sources = [str(C_DIR / s) for s in C_SOURCES] + [str(folder / "model_variables.c"),
+                                                     str(EXPORT_C / "model_common.c"),
                                                      str(MODEL_SHIM)]
     lib = folder / "libmodel.so"
     cmd = ["gcc", *CFLAGS, "-shared", f"-I{folder}", f"-I{C_DIR}", f"-I{EXPORT_C}", *sources,
@@ -222,6 +234,7 @@ class NativeModel:
         lib.mshim_get_real.restype = ctypes.c_double
         lib.mshim_set_real.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_double]
         lib.mshim_get_real.argtypes = [ctypes.c_void_p, ctypes.c_int]
+        lib.mshim_set_string.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_char_p]
         lib.mshim_get_integer.argtypes = [ctypes.c_void_p, ctypes.c_int]
         lib.mshim_initialize.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double,
                                          ctypes.c_char_p, ctypes.c_size_t]
@@ -233,8 +246,11 @@ class NativeModel:
         self.log = ctypes.create_string_buffer(8192)
         lib.mshim_values_start(self.values)
 
-    def set(self, name: str, x: float) -> None:
+    def set(self, name: str, x: float | str) -> None:
         type_, idx = self.index[name]
+        if type_ == "String":
+            assert self.lib.mshim_set_string(self.values, idx, str(x).encode()) == 0, name
+            return
         assert type_ == "Real", name
         self.lib.mshim_set_real(self.values, idx, float(x))
 

@@ -30,6 +30,7 @@ class Unit:
     """One FMU instance behind a version-neutral interface (fmpy FMU2Slave / FMU3Slave)."""
 
     def __init__(self, fmu: str, name: str = "inst", unzip: str | None = None) -> None:
+        self.fmu = fmu
         self.md = read_model_description(fmu)
         self.version = int(self.md.fmiVersion[0])
         self.dir = unzip or extract(fmu)
@@ -174,10 +175,12 @@ def drive(u: Unit, k0: int, n: int, h: float = 1e-3, seed: int = 1) -> list[list
 def case_equivalence(fmu: str) -> None:
     """Per step equal to the numpy ArmSimulator / SinusoidReference (1e-12 relative)."""
     if "q0[1]" in {v.name for v in read_model_description(fmu).modelVariables}:
-        settings = [({}, {}), ({"integrator": "rk4", "substep": 1e-4},
-                               {"integrator": "rk4", "substep": 1e-4}),
+        nominal = {"mass_variation": False, "disturbance": False}  # the FMU's defaults
+        settings = [(dict(nominal), {}), ({"integrator": "rk4", "substep": 1e-4},
+                                          {"integrator": "rk4", "substep": 1e-4,
+                                           "mass_variation": True, "disturbance": True}),
                     ({"coriolis": "paper", "mass_variation": False},
-                     {"coriolis_paper": True, "mass_variation": False})]
+                     {"coriolis_paper": True, "mass_variation": False, "disturbance": True})]
         u = Unit(fmu)
         assert u.get_real(list(ARM_X)) == [1.2, 0.4, 0.0, 0.0]  # x0, before initialization
         u.set(**{"q0[2]": -0.3})
@@ -274,11 +277,14 @@ def case_logging(fmu: str) -> None:
     u.init()
     u.s.setDebugLogging(True, ["logStatusError"])
     n = len(u.messages)
+    if "sample_period" in u.vr:  # a controller: a step off its period warns, not sent here
+        u.step(0.0, 2e-3)
+        assert len(u.messages) == n, u.messages[n:]
     name = first_parameter(u)
-    u.set_real([name], [1.5])  # a fixed parameter after initialization: a warning
-    assert len(u.messages) == n, u.messages[n:]
+    fails(u.set_real, [name], [1.5])  # a fixed parameter after initialization: an error
+    assert len(u.messages) == n + 1 and u.messages[-1][0] == 3, u.messages[n:]
     fails(u.get_real, [99999])
-    assert len(u.messages) == n + 1 and u.messages[-1][0] == 3
+    assert len(u.messages) == n + 2 and u.messages[-1][0] == 3
     u.s.setDebugLogging(False, [])
     fails(u.get_real, [99998])  # errors reach the host even with logging off
     assert u.messages[-1][0] == 3 and "99998" in u.messages[-1][1]
@@ -318,15 +324,16 @@ def case_null_pointers(fmu: str) -> None:
 
 
 def case_fixed_parameter(fmu: str) -> None:
-    """A fixed parameter set after initialization is ignored with a warning."""
+    """A fixed parameter set after initialization is refused (fmi2Error, as the pythonfmu
+    FMUs), nothing written, the instance still stepping."""
     u = Unit(fmu)
     u.init()
     name = first_parameter(u)
     before = u.get_real([name])
-    status = u.set_real([name], [before[0] + 1.0])
-    assert status in (1, None) or status == 1, status
+    fails(u.set_real, [name], [before[0] + 1.0])
     assert u.get_real([name]) == before
-    assert any(s == 1 and name in m and "ignored" in m for s, m in u.messages), u.messages
+    assert any(s == 3 and name in m and "not allowed" in m for s, m in u.messages), u.messages
+    drive(u, 0, 3)
     u.close()
 
 
@@ -551,6 +558,339 @@ def case_time_variable(fmu: str) -> None:
     drive(u, 0, 10)
     assert abs(u.get_real([tvr])[0] - 0.01) < 1e-15
     fails(u.set_real, [tvr], [1.0])
+    u.close()
+
+
+# ----------------------------------------------------------------------------- health (issue 21)
+
+def is_controller(u: Unit) -> bool:
+    return "sigma_min_G" in u.vr
+
+
+def healthy(u: Unit, what: str) -> None:
+    """After an OK step: every Real output finite, and the FMU's own state (every learned
+    quantity) accepted by a fresh instance through serialize/deserialize."""
+    out = outputs(u)
+    assert all(math.isfinite(x) for x in out), (what, out)
+    st = u.get_state()
+    data = u.serialize(st)
+    u.free_state(st)
+    if data[:1] == b"{":  # a pythonfmu FMU's state (JSON): every number in it finite
+        import json
+
+        bad = [x for x in _numbers(json.loads(data.decode())) if not math.isfinite(x)]
+        assert not bad, (what, "non-finite numbers in the pythonfmu state", bad[:5])
+        return
+    # every double of the model block (learned parameters, rates, integrals, gains, the arm
+    # state; the scratch of a committed step holds committed values) is finite
+    import struct
+
+    m = _model_offset(data)
+    block = struct.unpack_from(f"<{(len(data) - m) // 8}d", data, m)
+    bad = [(8 * i, x) for i, x in enumerate(block) if not math.isfinite(x)]
+    assert not bad, (what, "non-finite doubles in the model state at byte offsets", bad[:5])
+    other = Unit(u.fmu, "health_check", unzip=u.dir)
+    st2 = other.deserialize(data)  # raises when the state holds a non-finite learned value
+    other.set_state(st2)
+    assert outputs(other) == out, what
+    other.free_state(st2)
+    other.close()
+
+
+def _numbers(x):
+    """Every float and int in a decoded JSON state."""
+    if isinstance(x, bool):
+        return
+    if isinstance(x, int | float):
+        yield float(x)
+    elif isinstance(x, dict):
+        for y in x.values():
+            yield from _numbers(y)
+    elif isinstance(x, list):
+        for y in x:
+            yield from _numbers(y)
+
+
+def step_or_refuse(u: Unit, t: float, h: float, what: str) -> bool:
+    """One step: OK and healthy, or Discard (2) / Error (3) with a message; True when OK."""
+    n = len(u.messages)
+    try:
+        u.step(t, h)
+    except FMICallException as exc:
+        assert exc.status in (2, 3), (what, exc.status)
+        assert any(s >= 2 for s, _ in u.messages[n:]), (what, u.messages[n:])
+        return False
+    healthy(u, what)
+    return True
+
+
+def _controller_inputs(u: Unit, k: int) -> dict[str, float]:
+    names = real_inputs(u)
+    return {n: 0.1 * math.sin(0.37 * (k + 1) * (i + 1)) for i, n in enumerate(names)}
+
+
+def case_huge_input(fmu: str, name: str, value: str) -> None:
+    """A finite but huge input (dq[2] = 1e300, dq_ref[1] = 1e155): the step that meets it and
+    every later one is OK and healthy, or refused naming the input and its value."""
+    u = Unit(fmu)
+    u.init()
+    h = 1e-3
+    for k in range(5):
+        u.set(**_controller_inputs(u, k))
+        assert step_or_refuse(u, k * h, h, "warm-up")
+    x = float(value)
+    u.set(**{name: x})
+    refused = not step_or_refuse(u, 5 * h, h, f"{name} = {value}")
+    for k in range(6, 12):
+        if refused:
+            break
+        refused = not step_or_refuse(u, k * h, h, f"after {name} = {value}")
+    if refused:
+        text = " ".join(m for s, m in u.messages if s >= 2)
+        assert name in text and repr(x) in text, text
+    u.close()
+
+
+def case_time_jump(fmu: str, kind: str) -> None:
+    """A huge time jump: a step of h = 1e300 (then the next step), or a first step at
+    t = -1e300 (then steps from 0): every OK step healthy, a refused one named."""
+    u = Unit(fmu)
+    u.init()
+    h = 1e-3
+    times = ([(0.0, h), (h, h), (2 * h, 1e300), (2 * h + 1e300, h), (3 * h + 1e300, h)]
+             if kind == "h" else [(-1e300, h), (0.0, h), (h, h), (2 * h, h)])
+    for k, (t, hh) in enumerate(times):
+        u.set(**_controller_inputs(u, k))
+        if not step_or_refuse(u, t, hh, f"{kind}: step {k} at t = {t!r}, h = {hh!r}"):
+            break
+    u.close()
+
+
+def case_time_overflow(fmu: str) -> None:
+    """doStep(DBL_MAX, DBL_MAX): t + h overflows: fmi2Error naming it; lastSuccessfulTime
+    stays finite and the FMU still accepts its own state."""
+    import sys as _sys
+
+    u = Unit(fmu)
+    u.init()
+    drive(u, 0, 3)
+    big = _sys.float_info.max
+    fails(u.step, big, big)
+    assert any("not finite" in m and "communicationStepSize" in m for _, m in u.messages), \
+        u.messages[-3:]
+    if u.version == 2:
+        from fmpy.fmi2 import fmi2LastSuccessfulTime
+
+        assert math.isfinite(u.s.getRealStatus(fmi2LastSuccessfulTime))
+    healthy(u, "after doStep(DBL_MAX, DBL_MAX)")
+    u.close()
+
+
+def case_arm_bounded(fmu: str) -> None:
+    """TwoLinkArm: substep outside its declared range [1e-7, 1] is refused at initialization
+    (5, 1e-8); a step that needs more than 1e5 internal steps (doStep(0.021, 1e4), or 1 s at
+    substep 1e-7) is refused before it starts (fmi2Discard, naming h, substep and the limit)."""
+    for sub in (5.0, 1e-8, 0.0):
+        u = Unit(fmu)
+        if u.version == 2:
+            u.s.setupExperiment(startTime=0.0)
+        else:
+            u.s.enterInitializationMode(startTime=0.0)
+        u.set(substep=sub)
+        if u.version == 2:
+            u.s.enterInitializationMode()
+        fails(u.s.exitInitializationMode)
+        assert any("substep" in m and "[1e-07, 1]" in m for _, m in u.messages), u.messages
+        u.close()
+    for sub, t, h in ((1e-3, 0.021, 1e4), (1e-7, 0.0, 1.0)):
+        u = Unit(fmu)
+        u.init(substep=sub)
+        fails(u.step, t, h, status=2)
+        assert any("100000" in m and "substep" in m for _, m in u.messages), u.messages
+        assert u.get_real(list(ARM_X)) == [1.2, 0.4, 0.0, 0.0]  # nothing was integrated
+        u.close()
+    u = Unit(fmu)
+    u.init(substep=1e-3)
+    u.step(0.0, 10.0)  # 1e4 internal steps: within the limit, allowed
+    u.close()
+
+
+def _fnv1a(data: bytes) -> int:
+    h = 14695981039346656037
+    for b in data:
+        h = ((h ^ b) * 1099511628211) & 0xFFFFFFFFFFFFFFFF
+    return h
+
+
+def forge(data: bytes, offset: int, value: bytes) -> bytes:
+    """The serialized state with `value` written at `offset` (from the start of the blob) and
+    a recomputed checksum (FNV-1a is public: the checksum is against corruption only)."""
+    import struct
+
+    b = bytearray(data)
+    b[offset:offset + len(value)] = value
+    b[32:40] = struct.pack("<Q", _fnv1a(bytes(b[48:])))
+    return bytes(b)
+
+
+def forge_every_slot(data: bytes, start: int, value: bytes) -> list[tuple[int, bytes]]:
+    """(offset, forged blob) for every ``len(value)``-byte slot from ``start`` to the end,
+    each with its checksum recomputed: one FNV-1a pass over the blob for all slots at once
+    (numpy, one lane per slot; uint64 arithmetic wraps as FNV's does)."""
+    import struct
+
+    width = len(value)
+    offsets = list(range(start, len(data) - width + 1, width))
+    if not offsets:
+        return []
+    h = np.full(len(offsets), _fnv1a(data[48:start]), dtype=np.uint64)
+    raw, val = np.frombuffer(data, dtype=np.uint8), np.frombuffer(value, dtype=np.uint8)
+    prime, lanes = np.uint64(1099511628211), np.arange(len(offsets))
+    for pos in range(start, len(data)):
+        byte = np.full(len(offsets), raw[pos], dtype=np.uint64)
+        slot = (pos - start) // width
+        if slot < len(offsets):
+            byte[lanes == slot] = val[(pos - start) % width]
+        h = (h ^ byte) * prime
+    blobs = []
+    for j, off in enumerate(offsets):
+        b = bytearray(data)
+        b[off:off + width] = value
+        b[32:40] = struct.pack("<Q", int(h[j]))
+        blobs.append((off, bytes(b)))
+    return blobs
+
+
+GLUE_SIZE = 552  # sizeof(FmuGlueState): 4 ints, 3 doubles, 512 chars
+
+
+def _real_offset(u: Unit, name: str) -> int:
+    """Offset of a Real variable's value in a serialized state (values.real[index])."""
+    import re
+
+    text = (Path(u.dir) / "sources" / "model_variables.h").read_text()
+    macro = "R_" + re.sub(r"[^A-Za-z0-9]", "_", name).strip("_")
+    m = re.search(rf"#define {re.escape(macro)}\s+(\d+)", text)
+    if m is None:  # mangled differently: look the variable up in the table
+        raise KeyError(name)
+    return 48 + GLUE_SIZE + 8 * int(m.group(1))
+
+
+def _model_offset(data: bytes) -> int:
+    """Offset of the model block in a serialized state (its size is in the header at 40)."""
+    import struct
+
+    return len(data) - struct.unpack("<Q", data[40:48])[0]
+
+
+def case_forged_states(fmu: str) -> None:
+    """Forged states (a valid checksum over forged values) are refused: a NaN/inf output, an
+    out-of-range parameter, NaN in a Boolean; for TwoLinkArm substep 1e-10 and a NaN arm
+    state; for a controller lambda = -1 and 1e300; and every 8-byte slot of the model block
+    set to NaN is refused or harmless (the instance stays healthy)."""
+    import struct
+
+    u = Unit(fmu, "a")
+    u.init()
+    drive(u, 0, 20)
+    st = u.get_state()
+    data = u.serialize(st)
+    model = _model_offset(data)
+    nan, inf = struct.pack("<d", float("nan")), struct.pack("<d", float("inf"))
+    forged = []
+    outs = [v.name for v in u.md.modelVariables if _real(v) and v.causality == "output"]
+    forged += [(f"output {outs[0]} = nan", forge(data, _real_offset(u, outs[0]), nan)),
+               (f"output {outs[-1]} = inf", forge(data, _real_offset(u, outs[-1]), inf))]
+    if is_arm(u):
+        forged += [("substep = 1e-10", forge(data, model + 144, struct.pack("<d", 1e-10))),
+                   ("parameter substep = 1e-10",
+                    forge(data, _real_offset(u, "substep"), struct.pack("<d", 1e-10))),
+                   ("arm state q[1] = nan", forge(data, model + 152, nan)),
+                   ("parameter m1 = -1", forge(data, _real_offset(u, "m1"),
+                                               struct.pack("<d", -1.0)))]
+    elif is_controller(u):
+        forged += [("lambda[1] (built) = -1", forge(data, model, struct.pack("<d", -1.0))),
+                   ("lambda[1] (built) = 1e300", forge(data, model, struct.pack("<d", 1e300))),
+                   ("parameter lambda[1] = nan",
+                    forge(data, _real_offset(u, "lambda[1]"), nan))]
+    else:
+        forged += [("parameter amplitude[1] = inf",
+                    forge(data, _real_offset(u, "amplitude[1]"), inf))]
+    for what, blob in forged:
+        n = len(u.messages)
+        fails(u.deserialize, blob)
+        assert any("refused" in m or "not finite" in m or "not a state" in m
+                   for _, m in u.messages[n:]), (what, u.messages[n:])
+    # every slot of the model block: refused, or accepted and harmless
+    accepted = 0
+    for off, blob in forge_every_slot(data, model, nan):
+        try:
+            st2 = u.deserialize(blob)
+        except FMICallException:
+            continue
+        accepted += 1
+        u.set_state(st2)
+        u.free_state(st2)
+        healthy_or_refused(u, f"NaN at model offset {off - model}")
+        u.set_state(st)
+    u.free_state(st)
+    u.close()
+
+
+def healthy_or_refused(u: Unit, what: str) -> None:
+    out = outputs(u)
+    assert all(math.isfinite(x) for x in out), (what, out)
+    for k in range(20, 23):  # the forged states were taken at t = 0.02
+        u.set(**{n: 0.05 for n in real_inputs(u)})
+        try:
+            u.step(k * 1e-3, 1e-3)
+        except FMICallException as exc:
+            assert exc.status in (2, 3), what
+            return
+        assert all(math.isfinite(x) for x in outputs(u)), (what, k)
+
+
+def case_deserialize_reuse(fmu: str) -> None:
+    """fmi2DeSerializeFMUstate with *FMUstate: a state of this instance is overwritten in
+    place; a pointer the instance never made (uninitialised) gets a new state, never
+    dereferenced."""
+    from ctypes import byref, c_ubyte, c_void_p, create_string_buffer
+
+    u = Unit(fmu)
+    u.init()
+    drive(u, 0, 10)
+    st = u.get_state()
+    data = u.serialize(st)
+    drive(u, 10, 5)
+    s, c = u.s, u.s.component
+    fn = s.fmi2DeSerializeFMUstate if u.version == 2 else s.fmi3DeserializeFMUState
+    buf = (create_string_buffer(data, len(data)) if u.version == 2
+           else (c_ubyte * len(data)).from_buffer_copy(data))
+    own = c_void_p(st.value if hasattr(st, "value") else st)
+    fn(c, buf, len(data), byref(own))
+    assert own.value == (st.value if hasattr(st, "value") else st)  # overwritten in place
+    garbage = c_void_p(0xDEADBEEF0)
+    fn(c, buf, len(data), byref(garbage))
+    assert garbage.value not in (None, 0xDEADBEEF0)
+    u.set_state(garbage)
+    u.free_state(garbage)
+    u.free_state(st)
+    u.close()
+
+
+def case_reference_overflow(fmu: str) -> None:
+    """A Reference whose finite parameters overflow an output (amplitude 1e308, omega 1e10):
+    the step discards naming the output; the latched instance still accepts its own state."""
+    u = Unit(fmu)
+    u.init(**{"amplitude[1]": 1e308, "omega[1]": 1e10})
+    fails(u.step, 0.0, 1e-3, status=2)
+    assert any(s == 2 and "ref[1]" in m and "not finite" in m for s, m in u.messages), \
+        u.messages
+    st = u.get_state()
+    st2 = u.deserialize(u.serialize(st))
+    u.set_state(st2)
+    u.free_state(st)
+    u.free_state(st2)
     u.close()
 
 

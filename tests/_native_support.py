@@ -36,14 +36,18 @@ __all__ = [
     "build_native",
     "clean_env",
     "wine_env",
+    "AARCH64_SYSROOT",
 ]
 
 ROOT = Path(__file__).resolve().parents[1]
 HOST_SRC = Path(__file__).resolve().parent / "c_host" / "loop_host.c"
 NATIVE_NAMES = ("IT2AFSTC", "FSTC", "FSMC", "TwoLinkArm", "Reference")
 _PLATFORM = {(2, "linux64"): "linux64", (2, "win64"): "win64",
-             (3, "linux64"): "x86_64-linux", (3, "win64"): "x86_64-windows"}
-_SUFFIX = {"linux64": ".so", "win64": ".dll"}
+             (3, "linux64"): "x86_64-linux", (3, "win64"): "x86_64-windows",
+             (3, "aarch64-linux"): "aarch64-linux"}
+_SUFFIX = {"linux64": ".so", "win64": ".dll", "aarch64-linux": ".so"}
+#: The aarch64 C runtime's root for qemu-aarch64 (Debian libc6-dev-arm64-cross).
+AARCH64_SYSROOT = Path("/usr/aarch64-linux-gnu")
 
 
 def fmpy_include() -> Path:
@@ -77,14 +81,19 @@ def native_fmus() -> Path:
         return Path(given)
     from _build_cache import shared_build
 
-    return shared_build("native", build_native)
+    from fmu_export.native_build import select_platforms
+
+    # keyed on the platforms too: installing a cross compiler gives a fresh build
+    return shared_build("native-" + "+".join(select_platforms()[0]), build_native)
 
 
 def compile_host(dest: Path, target: str = "linux64", sanitize: bool = False,
                  debug: bool = False, timeout: float = 120.0) -> Path:
     """Compile ``loop_host.c`` into ``dest`` (``-Wall -Wextra -Werror``, C99).
 
-    ``target="win64"`` cross-compiles with mingw-w64 (``loop_host.exe``); ``sanitize`` adds
+    ``target="win64"`` cross-compiles with mingw-w64 (``loop_host.exe``),
+    ``target="aarch64-linux"`` with ``aarch64-linux-gnu-gcc`` (``loop_host_aarch64``, run it
+    under ``qemu-aarch64 -L`` :data:`AARCH64_SYSROOT`); ``sanitize`` adds
     ``-fsanitize=address,undefined``; ``debug`` compiles ``-O0 -g`` (for valgrind).
     """
     dest.mkdir(parents=True, exist_ok=True)
@@ -96,6 +105,13 @@ def compile_host(dest: Path, target: str = "linux64", sanitize: bool = False,
             raise RuntimeError("x86_64-w64-mingw32-gcc not found (Debian gcc-mingw-w64-x86-64)")
         exe = dest / "loop_host.exe"
         cmd = [cc, *flags, str(HOST_SRC), "-o", str(exe)]
+    elif target == "aarch64-linux":
+        cc = shutil.which("aarch64-linux-gnu-gcc")
+        if cc is None:
+            raise RuntimeError("aarch64-linux-gnu-gcc not found (Debian gcc-aarch64-linux-gnu "
+                               "libc6-dev-arm64-cross)")
+        exe = dest / "loop_host_aarch64"
+        cmd = [cc, *flags, str(HOST_SRC), "-ldl", "-o", str(exe)]
     else:
         cc = shutil.which("gcc") or shutil.which("cc")
         if cc is None:

@@ -78,10 +78,13 @@ sampled = []
 
 @pytest.fixture(scope="module")
 def fmus(tmp_path_factory) -> Path:
+    import shutil
+
+    from _fmu_support import built_fmus
+
     out = tmp_path_factory.mktemp("campaign_fmus")
-    subprocess.run([sys.executable, str(ROOT / "build_fmus.py"), "--only", "IT2AFSTC", "FSTC",
-                    "TwoLinkArm", "Reference", "--out", str(out)], check=True,
-                   capture_output=True, cwd=ROOT)
+    for name in ("IT2AFSTC", "FSTC", "TwoLinkArm", "Reference"):
+        shutil.copy2(built_fmus() / f"{name}.fmu", out)
     return out
 
 

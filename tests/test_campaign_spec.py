@@ -186,7 +186,15 @@ def test_cli_check_and_bad_name_exit_code(tmp_path, fmu_dir, capsys):
     assert "6 runs" in capsys.readouterr().out
 
 
-@pytest.mark.parametrize("name", sorted(p.name for p in SPECS.glob("*.toml")))
+def _campaign_specs() -> list[str]:
+    """The shipped campaign specs (a tuning spec, with its [tune] table, is test_tune's)."""
+    import tomllib
+
+    return sorted(p.name for p in SPECS.glob("*.toml")
+                  if "tune" not in tomllib.loads(p.read_text()))
+
+
+@pytest.mark.parametrize("name", _campaign_specs())
 def test_shipped_specs_validate(fmu_dir, name):
     spec = load_spec(SPECS / name, fmu_dir=fmu_dir)
     runs, _, _ = prepare(spec)

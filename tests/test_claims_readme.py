@@ -117,19 +117,24 @@ def test_half_unit_reads_the_printed_precision():
 
 @pytest.mark.fmu
 def test_the_delay_a_jacobi_host_adds(study, tmp_path):
-    """README "The delay a Jacobi host adds" (``cosim paper --algorithm jacobi``, 20 s)."""
-    from _fmu_support import built_fmus
+    """README "The delay a Jacobi host adds" (``cosim paper --algorithm jacobi``, 20 s), run as
+    that command runs it (each run's SSP under the master, Jacobi) through the native FMUs,
+    which give the pythonfmu FMUs' numbers (``test_native_paper``) in a tenth of the time."""
+    from _native_support import native_fmus
 
+    from cosim.engine.master import Master
     from cosim.study.experiments import PAPER_RUNS
-    from cosim.study.paper_fmu import run_paper_through_fmus
+    from cosim.study.metrics import compute_metrics
+    from cosim.study.paper_fmu import trajectory_from_result, write_run_ssp
 
     runs = tuple(r for r in PAPER_RUNS if r.name in ("IT2-AFSTC", "FSTC", "FSMC", "FSMC-high"))
-    res = run_paper_through_fmus(tmp_path, t_end=20.0, runs=runs, fmu_dir=built_fmus(),
-                                 algorithm="jacobi", figures=False, csv=False)
-    assert res["rebuilt"] == []
-    jac, gs = res["metrics"], study[20.0]
+    jac, gs = {}, study[20.0]
     for run in runs:
-        assert jac[run.name]["status"] == "ok" and jac[run.name]["rows"] == 20000, run.name
+        ssp = write_run_ssp(tmp_path, run, native_fmus() / "native", 20.0)
+        res = Master(ssp, step=run.h, algorithm="jacobi").run(stop_time=20.0, quiet=True)
+        tr = trajectory_from_result(run.name, res, run.h, 20.0)
+        assert res.ok and len(tr) == 20000, run.name
+        jac[run.name] = compute_metrics(tr.time, tr.e, tr.u, tr.h, 5.0)
     it2 = jac["IT2-AFSTC"]
     assert agrees(it2["rms_e_ss"][0], "0.0167") and agrees(it2["rms_e_ss"][1], "0.00646"), it2
     rise = it2["rms_e_ss"][0] / gs["IT2-AFSTC"]["rms_e_ss"][0] - 1.0

@@ -11,7 +11,7 @@ from cosim.cli import main
 def test_help_lists_every_subcommand(capsys):
     assert main([]) == 0
     out = capsys.readouterr().out
-    for cmd in ("paper", "run", "validate", "plot", "sweep"):
+    for cmd in ("paper", "run", "validate", "plot", "sweep", "tune"):
         assert cmd in out
 
 

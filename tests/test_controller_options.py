@@ -1,14 +1,13 @@
 """Options beyond the paper (issue 13): each law against hand-computed steps, and the paper's
 five runs bit-identical with every option off."""
 
-import hashlib
 import math
 
 import numpy as np
 import pytest
 
 from cosim.study.inprocess import run_closed_loop
-from fmu_controller.controllers import make_controller, paper_config
+from fmu_controller.controllers import config_from_dict, make_controller, paper_config
 from fmu_controller.differentiator import (
     LEVANT_LAMBDA0,
     LEVANT_LAMBDA1,
@@ -27,26 +26,53 @@ def ref_at(t):
                      -math.cos(t)])
 
 
-# sha256 of Trajectory.table() of the paper's five runs (printed plant, h = 1 ms, 2 s), recorded
-# on the code before the options existed (commit 8507014): every option off must change no bit.
-PAPER_DIGESTS_2S = {
-    "IT2-AFSTC": "3bfd53663a496ab2801a6fb7afcd40e0e8757ad65ea91a1441d5099a93f893a7",
-    "FSTC": "fadccfb9d5cd5ffed0d0fd9a0c75cb3215266dbbf7cdefadbb77d1d01383e2e3",
-    "FSMC": "6a9492ad2b244e4e44e009a85db1725a29c1a46d3ff90de6510223d65260df86",
-    "FSTC-high": "e4a448c32715198a459fa6ae374314ef461f8fdc111e63483ea4eba12fc65d59",
-    "FSMC-high": "6abb59e73eb03357522418a560db386fbd41b02afdf09eb9b8ed1acf7d6c8fd8",
-}
+PAPER_RUNS_2S = ("FSMC", "FSMC-high", "FSTC", "FSTC-high", "IT2-AFSTC")
+#: The options' own functions, as the controllers module calls them.
+OPTION_FUNCTIONS = ("project_g_hat", "z_integrand", "levant_step", "lowpass_step")
+#: Every option's field and its "off" value.
+OPTIONS_OFF = {"leakage": 0.0, "theta_bound": None, "u_max": None, "dead_zone": 0.0,
+               "phi": None, "g_floor": 0.0, "velocity": "measured"}
 
 
-@pytest.mark.parametrize("name", sorted(PAPER_DIGESTS_2S))
-def test_paper_runs_bit_identical_with_options_off(name):
-    tr = run_closed_loop(paper_config(name), ArmParams(coriolis="paper"), h=1e-3, t_end=2.0)
-    digest = hashlib.sha256(np.ascontiguousarray(tr.table()).tobytes()).hexdigest()
-    assert digest == PAPER_DIGESTS_2S[name]
-    # the explicit "off" values are the defaults
-    off = paper_config(name).replace(phi=(0.0, 0.0), g_floor=0.0, velocity="measured")
-    tr2 = run_closed_loop(off, ArmParams(coriolis="paper"), h=1e-3, t_end=2.0)
-    np.testing.assert_array_equal(tr.table(), tr2.table())
+def _never(name):
+    def fail(*args, **kwargs):
+        raise AssertionError(f"{name} was called with every option off")
+    return fail
+
+
+# "Bit-identical" is checked between runs in this process: the paper's run (defaults) against
+# the same run with every option's function replaced by one that fails (so no option code is
+# reached), with the options set to their "off" values explicitly and with the option keys
+# removed from the configuration. Across machines the paper's runs are held by the golden
+# metrics (tests/test_golden.py, 1e-9 relative), never by a digest of floating-point results.
+@pytest.mark.parametrize("name", PAPER_RUNS_2S)
+def test_paper_runs_bit_identical_with_options_off(name, monkeypatch):
+    import fmu_controller.controllers as controllers
+
+    plant = ArmParams(coriolis="paper")
+    ref = run_closed_loop(paper_config(name), plant, h=1e-3, t_end=2.0).table()
+    assert np.all(np.isfinite(ref)) and len(ref) == 2000
+    for fn in OPTION_FUNCTIONS:
+        assert callable(getattr(controllers, fn))
+        monkeypatch.setattr(controllers, fn, _never(fn))
+    explicit = paper_config(name).replace(
+        **{k: v for k, v in OPTIONS_OFF.items() if k != "phi"}, phi=(0.0, 0.0))
+    removed = {k: v for k, v in paper_config(name).to_dict().items() if k not in OPTIONS_OFF}
+    assert len(removed) < len(paper_config(name).to_dict())
+    for cfg in (paper_config(name), explicit, config_from_dict(removed)):
+        tr = run_closed_loop(cfg, plant, h=1e-3, t_end=2.0)
+        assert tr.status == "ok", tr.error
+        np.testing.assert_array_equal(tr.table(), ref)
+
+
+def test_an_option_on_reaches_its_function(monkeypatch):
+    """The replacement above can fail: with the G-hat projection on, its function runs."""
+    import fmu_controller.controllers as controllers
+
+    monkeypatch.setattr(controllers, "project_g_hat", _never("project_g_hat"))
+    cfg = paper_config("IT2-AFSTC").replace(g_floor=0.1)
+    tr = run_closed_loop(cfg, ArmParams(coriolis="paper"), h=1e-3, t_end=0.01)
+    assert tr.status != "ok" and "project_g_hat was called" in str(tr.error), tr.error
 
 
 # --- phi: the boundary layer of z ------------------------------------------------------------

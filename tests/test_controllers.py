@@ -115,7 +115,7 @@ def test_config_round_trips_through_json():
     ({"lam": (5.0, 0.0)}, "lam"),
     ({"lam": (5.0,)}, "lam"),
     ({"gamma_f": (-1.0, 2.0)}, "gamma_f"),
-    ({"gamma_g": ((0.1, 0.1), (0.1, 0.0))}, "gamma_g"),
+    ({"gamma_g": ((0.1, 0.1), (0.1, -0.1))}, "gamma_g"),  # 0 allowed: "do not adapt"
     ({"gamma_a": (1.0, math.nan)}, "gamma_a"),
     ({"k": 1}, "k"),
     ({"g_hat0": ((1.0, 0.0),)}, "g_hat0"),

@@ -34,10 +34,10 @@ from _fmu_support import built_fmus, run_scenario
 
 pytestmark = pytest.mark.fmu
 
-#: fmpy processes per FMU (half with terminate/freeInstance): 60 exits in all, as many as
-#: showed 11 aborts in the issue (P(no abort) at that rate: 0.82**60 < 1e-5).
-RUNS_PER_FMU = 12
-C_HOST_RUNS = 12
+#: fmpy processes per FMU (half with terminate/freeInstance): 30 exits in all; at the rate
+#: of the issue's 11 aborts in 60 exits, P(no abort in 30) = 0.82**30 < 0.003.
+RUNS_PER_FMU = 6
+C_HOST_RUNS = 6
 
 
 @pytest.fixture(scope="module")

@@ -19,8 +19,14 @@ NAMES = ["IT2AFSTC", "FSTC", "FSMC", "TwoLinkArm", "Reference"]
 
 @pytest.fixture(scope="module")
 def repo(tmp_path_factory):
+    import shutil
+
+    from _fmu_support import built_fmus
+
     fmus = tmp_path_factory.mktemp("xc_fmus")
-    load_build_script().ensure_built(fmus, NAMES)
+    for name in NAMES:
+        shutil.copy2(built_fmus() / f"{name}.fmu", fmus)
+    assert load_build_script().ensure_built(fmus, NAMES) == []  # fresh copies: kept
     out = tmp_path_factory.mktemp("xc_repo")
     assert main(["fmi-cross-check", "--out", str(out), "--fmu-dir", str(fmus),
                  "--t-end", "0.5", "--only", "IT2AFSTC", "TwoLinkArm", "Reference"]) == 0
@@ -61,3 +67,45 @@ def test_references_equal_the_closed_loop(repo):
 def test_bad_options_exit_2(tmp_path, capsys):
     assert main(["fmi-cross-check", "--out", str(tmp_path), "--t-end", "-1"]) == 2
     assert "--t-end" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def repo3(tmp_path_factory):
+    """The FMI 3.0 results, from the suite's native build next to its pythonfmu contract
+    (fresh: nothing rebuilt)."""
+    import shutil
+
+    from _fmu_support import built_fmus
+    from _native_support import native_fmus
+
+    fmus = tmp_path_factory.mktemp("xc3_fmus")
+    for name in NAMES:
+        shutil.copy2(built_fmus() / f"{name}.fmu", fmus / f"{name}.fmu")
+    shutil.copytree(native_fmus() / "native-fmi3", fmus / "native-fmi3")
+    out = tmp_path_factory.mktemp("xc3_repo")
+    assert main(["fmi-cross-check", "--fmi", "3", "--out", str(out), "--fmu-dir", str(fmus),
+                 "--t-end", "0.5", "--only", "IT2AFSTC", "TwoLinkArm", "Reference"]) == 0
+    return out, fmus / "native-fmi3"
+
+
+@pytest.mark.fmu
+def test_fmi3_results_layout_validator_and_closed_loop(repo3):
+    from fmpy.cross_check.validate_vendor_repo import validate_test_fmu
+
+    out, fmus = repo3
+    base = out / "fmus" / "3.0" / "cs" / "linux64" / TOOL / __version__
+    for name in ("IT2AFSTC", "TwoLinkArm", "Reference"):
+        d = base / name
+        assert validate_test_fmu(str(d)) == [], name
+        assert "FMI 3.0 co-simulation" in (d / "README.md").read_text()
+        assert (d / f"{name}.fmu").read_bytes() == (fmus / f"{name}.fmu").read_bytes()
+    ssp = write_paper_ssp(out.parent / "loop3.ssp", fmus / "IT2AFSTC.fmu",
+                          fmus / "TwoLinkArm.fmu", fmus / "Reference.fmu", stop_time=0.5,
+                          complete=False)
+    loop = Master(ssp, step=1e-3).run(stop_time=0.5).data
+    arm = read_csv(base / "TwoLinkArm" / "TwoLinkArm_ref.csv")
+    ctrl = read_csv(base / "IT2AFSTC" / "IT2AFSTC_ref.csv")
+    assert len(arm) == len(loop) == 501
+    for i in (1, 2):
+        assert np.array_equal(arm[f"q[{i}]"], loop[f"Arm.q[{i}]"])
+        assert np.array_equal(ctrl[f"u[{i}]"], loop[f"Controller.u[{i}]"])

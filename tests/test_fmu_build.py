@@ -176,3 +176,36 @@ def test_bad_toml_is_reported(tmp_path):
     assert proc.returncode == 2
     assert "control needs k = 1 names" in proc.stderr
     assert not (tmp_path / "Bad.fmu").exists()
+
+
+def _fake_fmu(path: Path, build: dict[str, str] | None) -> None:
+    """An archive whose modelDescription carries ``build`` as the project's build record."""
+    tool = "" if build is None else (
+        '<VendorAnnotations><Tool name="it2afstc-fmu"><Build ' +
+        " ".join(f'{k}="{v}"' for k, v in build.items()) + "/></Tool></VendorAnnotations>")
+    with zipfile.ZipFile(path, "w") as z:
+        z.writestr("modelDescription.xml", f'<fmiModelDescription fmiVersion="2.0">{tool}'
+                                           "</fmiModelDescription>")
+
+
+def test_campaigns_rebuild_stale_standard_fmus_as_cosim_paper_does(tmp_path, monkeypatch):
+    """One staleness rule (``outdated``) and one build entry (``ensure_built``, a child
+    process): a campaign rebuilds a missing or stale pythonfmu build of this project; a
+    native FMU or someone else's FMU under a standard name is left as it is."""
+    from cosim.campaign.values import _ensure_fmus
+    from fmu_export import build as fb
+
+    calls = []
+    monkeypatch.setattr(fb, "ensure_built", lambda out, names: calls.append(list(names)))
+    _fake_fmu(tmp_path / "TwoLinkArm.fmu", {"source_sha256": "0" * 64})  # stale build
+    _fake_fmu(tmp_path / "Reference.fmu", {"source_sha256": fb.source_hash("Reference")})
+    _fake_fmu(tmp_path / "FSTC.fmu", {"kind": "native", "source_sha256": "1" * 64})
+    _fake_fmu(tmp_path / "FSMC.fmu", None)  # not built by this project
+    names = ["TwoLinkArm", "Reference", "FSTC", "FSMC", "Sensor"]
+    with pytest.raises(Exception, match="Sensor"):  # the fake build wrote nothing
+        _ensure_fmus(tmp_path, names, build=True)
+    assert calls == [["TwoLinkArm", "Sensor"]]
+    calls.clear()
+    with pytest.raises(Exception, match="Sensor"):
+        _ensure_fmus(tmp_path, names, build=False)  # --check builds nothing
+    assert calls == []

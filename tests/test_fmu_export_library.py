@@ -9,6 +9,7 @@ import shutil
 import subprocess
 import sys
 import zipfile
+from pathlib import Path
 
 import pytest
 from _fmu_support import built_fmus
@@ -254,3 +255,245 @@ def test_an_unexpected_exception_is_an_error_with_its_traceback_on_stderr(tmp_pa
     assert r["messages"] == [[3, "fmi2GetBoolean (TwoLinkArm.get_boolean) failed: "
                                  "ZeroDivisionError: division by zero"]], r
     assert "Traceback (most recent call last)" in proc.stderr, proc.stderr
+
+
+CYCLES_SRC = Path(__file__).resolve().parent / "c_host" / "xlib_state_cycles_host.c"
+
+
+def _python_env() -> dict[str, str]:
+    """The environment of a host without Python: the FMU loads libpython itself and finds
+    numpy through PYTHONPATH (this interpreter's site-packages)."""
+    import sysconfig
+
+    env = {k: v for k, v in os.environ.items()
+           if not k.startswith("PYTHON") and k != "LD_PRELOAD"}
+    env.update(PYTHONHOME=sys.base_prefix, PYTHONNOUSERSITE="1",
+               PYTHONPATH=os.pathsep.join(dict.fromkeys(
+                   [sysconfig.get_paths()["purelib"], *(p for p in sys.path if
+                                                       p.endswith("site-packages"))])))
+    return env
+
+
+def test_free_instance_frees_the_states_the_host_did_not(tmp_path):
+    """200 instantiate / initialize / step / 10 x fmi2GetFMUstate / free cycles in a C host that
+    never frees a state: fmi2FreeInstance gives back every block the library took through the
+    host's allocateMemory (0 live after each free; before the fix every state stayed, 2,000 of
+    2,000) and the Python side of the states too (RSS grew by 4.6 kB per state before: 9 MB
+    here; now it stays within a third of that)."""
+    import xml.etree.ElementTree as ET
+
+    import fmpy
+
+    gcc = shutil.which("gcc")
+    assert gcc, "gcc is needed for the C host"
+    exe = tmp_path / "cycles"
+    subprocess.run([gcc, "-O2", "-std=c99", "-Wall", "-Wextra", "-Werror",
+                    f"-I{Path(fmpy.__file__).parent / 'c-code'}", str(CYCLES_SRC), "-ldl",
+                    "-o", str(exe)], check=True, capture_output=True, text=True)
+    d = _so("TwoLinkArm", tmp_path)
+    guid = ET.parse(d / "modelDescription.xml").getroot().get("guid")
+    cycles, states = 200, 10
+    proc = subprocess.run([str(exe), str(d / "binaries" / "linux64" / "TwoLinkArm.so"),
+                           (d / "resources").as_uri(), guid, str(cycles), str(states)],
+                          capture_output=True, text=True, env=_python_env(), timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    out = dict(ln.split(" ", 1) for ln in proc.stdout.splitlines())
+    assert out["DONE"] == str(cycles), proc.stdout
+    assert out["LIVE"] == "0", proc.stdout  # every host block freed by fmi2FreeInstance
+    warm, end = map(int, out["RSS"].split())
+    leaked_before = 4.6 * cycles * states * 0.9  # kB, measured with the old library
+    assert end - warm < leaked_before / 3, proc.stdout
+
+
+STATES = HOST.split("out = {}")[0] + r'''
+out = {}
+out["null_guid"] = lib.fmi2Instantiate(b"n", 1, None, uri, byref(cb), 0, 0) is None
+c = lib.fmi2Instantiate(b"inst", 1, guid.encode(), uri, byref(cb), 0, 0)
+lib.fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0)
+lib.fmi2EnterInitializationMode(c)
+lib.fmi2ExitInitializationMode(c)
+out["step"] = lib.fmi2DoStep(c, 0.0, 1e-3, 1)
+g = c_void_p()
+lib.fmi2GetFMUstate(c, byref(g))
+size = c_size_t()
+lib.fmi2SerializedFMUstateSize(c, g, byref(size))
+big = ctypes.create_string_buffer(b"\xff" * (size.value + 100), size.value + 100)
+out["serialize_larger"] = lib.fmi2SerializeFMUstate(c, g, big, size.value + 100)
+out["tail_zeroed"] = big.raw[size.value:] == bytes(100)
+s2 = c_void_p()
+out["deser_larger"] = lib.fmi2DeSerializeFMUstate(c, big.raw, size.value + 100, byref(s2))
+out["set_larger"] = lib.fmi2SetFMUstate(c, s2)
+lib.fmi2FreeInstance(c)  # g and s2 freed by the instance
+out["messages"] = msgs
+print("RESULT " + json.dumps(out))
+'''
+
+
+def test_null_guid_is_refused_and_a_larger_serialize_buffer_accepted(tmp_path):
+    """fmuGUID = NULL: no instance, a message (as the native FMUs); fmi2SerializeFMUstate with a
+    buffer larger than fmi2SerializedFMUstateSize (FMI 2.0 allows it) fills the state and zeroes
+    the rest, and that whole buffer deserializes back into a state."""
+    import xml.etree.ElementTree as ET
+
+    d = _so("TwoLinkArm", tmp_path)
+    guid = ET.parse(d / "modelDescription.xml").getroot().get("guid")
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON")}
+    proc = subprocess.run([sys.executable, "-c", STATES, str(d), "TwoLinkArm", guid],
+                          capture_output=True, text=True, env=env, cwd=str(tmp_path),
+                          timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    r = json.loads(proc.stdout.split("RESULT ", 1)[1])
+    assert r["null_guid"], r
+    assert r["messages"][0] == [3, "fmi2Instantiate: fmuGUID is NULL; give the guid of "
+                                   "TwoLinkArm's modelDescription.xml"], r
+    assert r["step"] == 0, r
+    assert (r["serialize_larger"], r["tail_zeroed"]) == (0, True), r
+    assert (r["deser_larger"], r["set_larger"]) == (0, 0), r
+    assert len(r["messages"]) == 1, r
+
+
+FUZZ_SRC = Path(__file__).resolve().parent / "c_host" / "xlib_fuzz_host.c"
+
+
+def test_random_call_sequences_under_asan_keep_the_oracle(tmp_path, seed=1):
+    """3,000 random FMI 2.0 calls (fixed seed) from a C host compiled together with the export
+    library under ASan and UBSan, against TwoLinkArm: the life cycle in and out of order,
+    non-finite and huge values, wrong references and types, NULL arrays, every status kind,
+    states got, set, left unfreed, serialized into short and larger buffers, deserialized from
+    true, truncated, damaged and random bytes. No sanitizer report, every status valid, every
+    fmi2OK step with finite outputs, every host block given back at fmi2FreeInstance, the
+    library's own serialized states accepted (xlib_fuzz_host.c says how)."""
+    import xml.etree.ElementTree as ET
+
+    import fmpy
+
+    from fmu_export.python_export_library import HEADER, SOURCES
+
+    gcc = shutil.which("gcc")
+    assert gcc, "gcc is needed for the fuzz host"
+    lib, soname = libpython_path()
+    version = f"{sys.version_info.major}.{sys.version_info.minor}"
+    exe = tmp_path / "fuzz"
+    subprocess.run([gcc, "-std=c99", "-O1", "-g", "-fsanitize=address,undefined",
+                    "-fno-sanitize-recover=undefined", "-fno-omit-frame-pointer", "-Wall",
+                    "-Wextra", "-Werror", f"-I{Path(fmpy.__file__).parent / 'c-code'}",
+                    f"-I{HEADER.parent}", '-DPYSLAVE_CLASS="TwoLinkArm"',
+                    f'-DPYSLAVE_LIBPYTHON="{lib}"', f'-DPYSLAVE_SONAME="{soname}"',
+                    f'-DPYSLAVE_PY_VERSION="{version}"', str(FUZZ_SRC),
+                    *map(str, SOURCES), "-ldl", "-lm", "-o", str(exe)],
+                   check=True, capture_output=True, text=True)
+    d = _so("TwoLinkArm", tmp_path)
+    root = ET.parse(d / "modelDescription.xml").getroot()
+    svs = list(root.find("ModelVariables"))
+
+    def reals(causality: str) -> str:
+        return ",".join(v.get("valueReference") for v in svs
+                        if v.get("causality") == causality and v.find("Real") is not None)
+
+    env = dict(_python_env(), ASAN_OPTIONS="detect_leaks=0:abort_on_error=0:exitcode=101")
+    proc = subprocess.run([str(exe), (d / "resources").as_uri(), root.get("guid"), str(seed),
+                           "3000", str(len(svs)), reals("input"), reals("output")],
+                          capture_output=True, text=True, env=env, timeout=300)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert "VIOLATION" not in proc.stdout and "runtime error" not in proc.stderr, proc.stdout
+    last = proc.stdout.split()
+    counts = dict(zip(last[-10::2], map(int, last[-9::2])))
+    assert counts["CALLS"] == 3000, proc.stdout
+    # the sequences reach every kind of answer, and running instances
+    assert min(counts["OK"], counts["DISCARD"], counts["ERROR"]) > 0, counts
+    assert counts["STEPS_OK"] > 10, counts
+
+
+FORGED = HOST.split("out = {}")[0] + r'''
+import re
+out = {}
+c = lib.fmi2Instantiate(b"inst", 1, guid.encode(), uri, byref(cb), 0, 0)
+lib.fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0)
+lib.fmi2EnterInitializationMode(c)
+lib.fmi2ExitInitializationMode(c)
+for k in range(3):
+    lib.fmi2DoStep(c, k * 1e-3, 1e-3, 1)
+g = c_void_p()
+lib.fmi2GetFMUstate(c, byref(g))
+size = c_size_t()
+lib.fmi2SerializedFMUstateSize(c, g, byref(size))
+buf = ctypes.create_string_buffer(size.value)
+lib.fmi2SerializeFMUstate(c, g, buf, size.value)
+text = buf.raw.decode()
+FORGERIES = {"output_list": ('"dq[2]": ', "[]"), "output_nan": ('"q[1]": ', "NaN"),
+             "output_text": ('"dq[1]": ', '"x"'), "parameter_inf": ('"m1": ', "Infinity"),
+             "boolean_number": ('"disturbance": ', "1"), "start_nan": ('"start_time": ', "NaN"),
+             "failed_number": ('"failed": ', "5"), "input_nan": ('"u[1]": ', "NaN")}
+for label, (key, value) in FORGERIES.items():
+    forged = re.sub(re.escape(key) + r'[^,}]+', key + value, text, count=1)
+    assert forged != text, label
+    s = c_void_p()
+    msgs.clear()
+    de = lib.fmi2DeSerializeFMUstate(c, forged.encode(), len(forged), byref(s))
+    st = lib.fmi2SetFMUstate(c, s)
+    q = (c_double * 1)()
+    lib.fmi2GetReal(c, (c_uint * 1)(vr["q[1]"]), 1, q)
+    out[label] = {"deserialize": de, "set": st, "q1": q[0], "messages": [m for _, m in msgs]}
+    lib.fmi2FreeFMUstate(c, byref(s))
+out["step_after"] = lib.fmi2DoStep(c, 3e-3, 1e-3, 1)
+lib.fmi2FreeInstance(c)
+# before initialization a parameter and the outputs computed from it are the host's (judged
+# at exitInitializationMode, as in the native FMUs: q0[2] = -inf gives q[2] = -inf there)
+c = lib.fmi2Instantiate(b"early", 1, guid.encode(), uri, byref(cb), 0, 0)
+g = c_void_p()
+lib.fmi2GetFMUstate(c, byref(g))
+lib.fmi2SerializedFMUstateSize(c, g, byref(size))
+buf = ctypes.create_string_buffer(size.value)
+lib.fmi2SerializeFMUstate(c, g, buf, size.value)
+text = buf.raw.decode()
+for label, key in (("early_output_inf", '"q[2]": '), ("early_parameter_inf", '"m1": ')):
+    forged = re.sub(re.escape(key) + r'[^,}]+', key + "Infinity", text, count=1)
+    s = c_void_p()
+    de = lib.fmi2DeSerializeFMUstate(c, forged.encode(), len(forged), byref(s))
+    out[label] = [de, lib.fmi2SetFMUstate(c, s)]
+lib.fmi2FreeInstance(c)
+print("RESULT " + json.dumps(out))
+'''.replace("out = {}\n", "out = {}\nimport xml.etree.ElementTree as ET\nvr = {v.get('name'): "
+            "int(v.get('valueReference')) for v in ET.parse(f'{d}/modelDescription.xml')"
+            ".getroot().iter('ScalarVariable')}\n", 1)
+
+
+ERROR = 3
+
+
+def test_forged_states_with_wrong_types_or_non_finite_values_are_refused(tmp_path):
+    """Found by tests/fuzz/fuzz_xlib.c: a serialized state whose output dq[2] was forged into
+    `[]` set with fmi2OK and then read NaN with fmi2OK (a wrong JSON type became NaN). A set
+    state's values must have their variable's type; in a running state that has not failed
+    every output and parameter is finite; the start time finite, `failed` null or a message:
+    else fmi2Error naming the value, the instance unchanged. An input is the host's (any Real,
+    judged by the next step), and so, before initialization, are the parameters and the
+    outputs computed from them (as the native FMUs): those NaN and inf set."""
+    import xml.etree.ElementTree as ET
+
+    d = _so("TwoLinkArm", tmp_path)
+    guid = ET.parse(d / "modelDescription.xml").getroot().get("guid")
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON")}
+    proc = subprocess.run([sys.executable, "-c", FORGED, str(d), "TwoLinkArm", guid],
+                          capture_output=True, text=True, env=env, cwd=str(tmp_path),
+                          timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    r = json.loads(proc.stdout.split("RESULT ", 1)[1])
+    words = {"output_list": "dq[2] = [] is not a Real value",
+             "output_nan": "q[1] = nan is not finite in a state that has not failed",
+             "output_text": "dq[1] = 'x' is not a Real value",
+             "parameter_inf": "m1 = inf is not finite",
+             "boolean_number": "disturbance = 1 is not a Boolean value",
+             "start_nan": "start_time = nan is not a finite number",
+             "failed_number": "failed = 5 is neither null nor a message"}
+    q1 = r["input_nan"]["q1"]
+    for label, text in words.items():
+        case = r[label]
+        assert (case["deserialize"], case["set"]) == (0, ERROR), (label, case)
+        assert case["q1"] == q1, (label, case)  # the instance kept its state
+        [msg] = case["messages"]
+        assert text in msg and "the instance keeps its state" in msg, (label, msg)
+    assert (r["input_nan"]["deserialize"], r["input_nan"]["set"]) == (0, 0), r["input_nan"]
+    assert r["step_after"] == 2, r  # the NaN input of the last set state: a discard
+    assert r["early_output_inf"] == [0, 0], r
+    assert r["early_parameter_inf"] == [0, 0], r

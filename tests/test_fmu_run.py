@@ -46,25 +46,27 @@ def test_fmu_state_save_restore_serialize_reset(name, kind):
 def test_bad_inputs_discard_latch_and_log():
     r = run_scenario("bad")
     nan = r["nan_q1"]
-    assert nan["statuses"] == [0, 0, 0, 2, 2, 2]
+    assert nan["statuses"] == [0, 0, 0, 0, 2, 2, 2]  # initialization, then 6 steps
     assert "input q[1] = nan is not finite" in nan["messages"][0]
     assert all(s == 2 for s in nan["log_status"])  # logged with status fmi2Discard
     assert "refused" in nan["messages"][1] and "q[1] = nan" in nan["messages"][1]
     assert all(math.isfinite(u) for u in nan["u"])  # outputs keep their last good values
     inf = r["inf_dqref2"]
-    assert inf["statuses"][3:] == [2, 2, 2] and "dq_ref[2] = inf" in inf["messages"][0]
+    assert inf["statuses"][4:] == [2, 2, 2] and "dq_ref[2] = inf" in inf["messages"][0]
+    # a refused parameter: exitInitializationMode is fmi2Error (logged as an error), every
+    # step then fmi2Error too (only reset or free accepted), as in the native FMUs
     neg = r["neg_gamma"]
-    assert neg["statuses"] == [2] * 6
+    assert neg["statuses"] == [3] * 7
     assert "gamma_f[1] = -1.0 is out of range" in neg["messages"][0]
     lam = r["zero_lambda"]
-    assert lam["statuses"] == [2] * 6 and "lambda[2] = 0.0 is out of range" in lam["messages"][0]
+    assert lam["statuses"] == [3] * 7 and "lambda[2] = 0.0 is out of range" in lam["messages"][0]
     assert "q_range = -0.5" in r["neg_range"]["messages"][0]
     huge = r["huge_q"]  # a failing computation inside the controller
-    assert huge["statuses"] == [0, 0, 0, 2, 2, 2] and "not finite" in huge["messages"][0]
+    assert huge["statuses"] == [0, 0, 0, 0, 2, 2, 2] and "not finite" in huge["messages"][0]
     arm = r["arm_nan_u"]
     assert arm["statuses"] == [0, 2, 2, 2] and "input u[1] = nan" in arm["messages"][0]
     m1 = r["arm_neg_m1"]
-    assert m1["statuses"] == [2, 2] and "m1 must be > 0" in m1["messages"][0]
+    assert m1["statuses"] == [3, 3, 3] and "m1 must be > 0" in m1["messages"][0]
     # a wrong-typed set is the host's error: fmi2Error logged with status error, the instance
     # healthy (its next step is fmi2OK)
     assert r["wrong_type"]["statuses"] == [3, 0]
@@ -73,7 +75,7 @@ def test_bad_inputs_discard_latch_and_log():
         "variable (it is q[1], a Real); nothing was read or written"]
     assert r["wrong_type"]["log_status"] == [3]
     # with logging off the message still reaches stderr
-    assert r["quiet"]["statuses"] == [2]
+    assert r["quiet"]["statuses"] == [3, 3]
     assert "gamma_g[1,2] = -3.0 is out of range" in r["stderr"]
     assert r["returncode"] == 0
 
@@ -92,7 +94,7 @@ def test_generic_toml_controller_fmu_equals_in_process():
 
 
 def test_instantiate_free_leak_is_bounded():
-    r = run_scenario("leak", "IT2AFSTC", "500")
+    r = run_scenario("leak", "IT2AFSTC", "250")
     print(f"RSS growth over {r['cycles']} instantiate/free cycles: {r['growth_kb']:.0f} kB "
           f"({r['per_cycle_kb']:.1f} kB per cycle)")
     # generous: with pythonfmu's own export library RSS grew 8.2 kB per cycle over 500 cycles

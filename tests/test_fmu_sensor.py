@@ -25,7 +25,7 @@ def test_sensor_fmu_statistics_reproducibility_delay_quantisation():
     assert [row[0] for row in r["quant"]] == pytest.approx(
         [0.05 * round(0.012 * k / 0.05) for k in range(10)])
     # a negative noise std: initialization fails with a message naming it, steps are refused
-    assert r["status_step"] == 2
+    assert r["status_init"] == 3 and r["status_step"] == 3  # fmi2Error, as the native FMUs
     assert any("noise_std" in m and "-1.0" in m for m in r["messages"]), r["messages"]
 
 

@@ -9,8 +9,10 @@ from _fmu_support import run_scenario
 
 
 def test_float_accumulated_clock_equals_the_computed_grid():
-    r = run_scenario("float_clock", "IT2AFSTC", "20000", timeout=600)
-    assert r["rows"] == 20000
+    # 11000 steps: the accumulated clock has drifted past 1e-9 h (from step ~10000 at 1 ms);
+    # FSMC is the cheapest controller and shares the sample-period logic of every controller
+    r = run_scenario("float_clock", "FSMC", "11000", timeout=600)
+    assert r["rows"] == 11000
     assert r["clock_drift_over_h"] > 1e-9  # the old 1e-9 h snap would have missed it
     assert r["max_diff"] == 0.0
 
@@ -28,8 +30,9 @@ def test_sample_period_warning_once():
 
 
 def test_bad_sample_period_is_a_discard_naming_it():
+    # refused at exitInitializationMode (fmi2Error, then no step), as in the native FMUs
     r = run_scenario("sample_period", "FSMC", "0.001", "-1")
-    assert r["status"] == 2
+    assert r["init"] == 3 and r["status"] == 3
     assert "sample_period = -1.0" in r["stderr"]
 
 

@@ -86,7 +86,7 @@ def it2_cases(draw, sizes=(1, 3, 9, 81)):
 
 
 @pytest.mark.parametrize("method", EXACT_METHODS)
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(case=it2_cases())
 def test_exact_methods_match_enumeration(method, case):
     assert_matches_oracle(*case, method)

@@ -49,9 +49,9 @@ def test_crashing_fmu_keeps_the_rows_and_names_component_time_signal(fmus, tmp_p
     assert res.failure["component"] == "F"
     assert res.failure["time"] == pytest.approx(0.5, abs=1e-9)
     assert signal_text in res.failure["status"] and signal_text in res.error
-    # the blocks streamed before the crash: rows from t = 0, contiguous, D still healthy
+    # every row to the last completed step (t = 0.5): from t = 0, contiguous, D still healthy
     n = len(res.data)
-    assert n >= 2001 and res.data["time"][-1] < 0.5
+    assert n == 5001 and res.data["time"][-1] == pytest.approx(0.5, abs=1e-12)
     np.testing.assert_allclose(res.data["time"], np.arange(n) * 1e-4, atol=1e-12)
     np.testing.assert_allclose(res.data["D.x"], (1 - 1e-4) ** np.arange(n), rtol=1e-9)
 
@@ -67,7 +67,7 @@ def test_cosim_run_writes_partial_files_after_a_segfault(fmus, tmp_path):
     first = (out / "result.csv").read_text().splitlines()[0]
     assert first.startswith("# partial:")
     data = read_csv(out / "result.csv")
-    assert len(data) == meta["rows"] >= 2001
+    assert len(data) == meta["rows"] == 5001
     assert len(read_result(out / "result.npz")) == len(data)
     assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temporary left
 
@@ -76,11 +76,11 @@ def test_hanging_fmu_is_killed_at_the_timeout_with_its_rows(fmus, tmp_path):
     ssp = _ssp(fmus, tmp_path, 6, t_fail=0.5)
     out = tmp_path / "out"
     r = _cosim("run", ssp, "--step", "1e-4", "--stop-time", "1", "--out", out, "--quiet",
-               "--timeout", "5")
+               "--timeout", "10")
     assert r.returncode == 1, r.stderr
-    assert "time limit of 5 s" in r.stderr and "component F" in r.stderr
+    assert "time limit of 10 s" in r.stderr and "component F" in r.stderr
     meta = json.loads((out / "result.json").read_text())
-    assert meta["status"] == "timeout" and meta["partial"] is True and meta["rows"] >= 2001
+    assert meta["status"] == "timeout" and meta["partial"] is True and meta["rows"] == 5001
 
 
 @pytest.mark.parametrize("how", ["SIGTERM", "Ctrl-C"])
@@ -94,9 +94,10 @@ def test_sigterm_ends_the_child_keeps_rows_and_cleans_up(fmus, tmp_path, how):
                          text=True, env=env, start_new_session=True)
     deadline = time.monotonic() + 60
     work = None
-    while time.monotonic() < deadline:  # wait until the child hangs in F (progress file)
+    while time.monotonic() < deadline:  # wait until the child hangs in F at t = 0.5
         runs = list(tmp_path.glob("cosim-run-*/progress"))
-        if runs and runs[0].read_bytes()[8:9] == b"\x02":
+        page = runs[0].read_bytes() if runs else b""
+        if page[8:9] == b"\x02" and int.from_bytes(page[:8], "little") == 5000:  # hung in F
             work = runs[0].parent
             break
         time.sleep(0.2)
@@ -110,7 +111,7 @@ def test_sigterm_ends_the_child_keeps_rows_and_cleans_up(fmus, tmp_path, how):
     assert p.returncode == 130, err
     assert "interrupted" in err and "Fatal" not in err
     meta = json.loads((out / "result.json").read_text())
-    assert meta["status"] == "interrupted" and meta["partial"] is True and meta["rows"] >= 2001
+    assert meta["status"] == "interrupted" and meta["partial"] is True and meta["rows"] == 5001
     assert not work.exists()
     assert not list(tmp_path.glob("cosim-*"))  # nor the parent's nor the child's FMU folders
 
@@ -167,7 +168,8 @@ def test_a_hung_child_dies_with_its_killed_parent(fmus, tmp_path):
     child = None
     while time.monotonic() < deadline and child is None:
         runs = list(tmp_path.glob("cosim-run-*/progress"))
-        if runs and runs[0].read_bytes()[8:9] == b"\x02":  # hung in F
+        page = runs[0].read_bytes() if runs else b""
+        if page[8:9] == b"\x02" and int.from_bytes(page[:8], "little") == 50:  # hung in F
             kids = Path(f"/proc/{parent.pid}/task/{parent.pid}/children").read_text().split()
             child = int(kids[0]) if kids else None
         time.sleep(0.2)

@@ -105,12 +105,12 @@ def test_garbage_states_are_errors_and_the_instance_keeps_its_state(r):
 
 def test_reference_with_overflowing_outputs_discards(r):
     h = r["huge_reference"]
-    assert h["statuses"] == [2, 2]
+    assert h["statuses"] == [3, 3, 3]  # refused at exitInitializationMode, then no step
     assert "is not finite" in h["messages"][0] and "dq_ref[1]" in h["messages"][0]
 
 
 def test_arm_substep_bounds(r):
-    assert r["tiny_substep"]["status"] == 2
+    assert r["tiny_substep"]["status"] == 3  # refused at exitInitializationMode
     assert "substep = 1e-12 is out of range: must be in [1e-07, 1] s" in \
         r["tiny_substep"]["messages"][0]
     assert r["many_substeps"]["status"] == 2

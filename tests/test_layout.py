@@ -1,10 +1,13 @@
 """The layout's rules, read from the sources with ``ast``: rooms, circles, compatibility paths.
 
-The rooms of ``cosim`` are ordered engine < study < campaign < cli: a module imports only its
+The rooms of ``cosim`` are ordered engine < study < campaign < tune < cli: a module imports only its
 own room and the rooms below it, and no two modules import each other (directly or through a
-chain). The math (``fmu_controller``/``fmu_plant`` minus the FMU slaves) knows no FMI: it never
-imports ``fmu_export``, ``pythonfmu``, ``fmpy`` or ``cosim``; ``fmu_export`` never imports the
-model packages at module level. The old import paths users reach for still import.
+chain). The model packages (``fmu_controller``, ``fmu_plant``: the math, the FMU declarations
+and steppers) know no FMI: no module of theirs imports ``fmu_export``, ``pythonfmu``, ``fmpy``
+or ``cosim`` at any level (module level, inside a function, a relative import reaching past the
+package, ``importlib.import_module`` of a literal name); ``fmu_export`` stands above them and
+below ``cosim``. Every import statement counts, wherever it is (``ast.walk``). The old import
+paths users reach for still import.
 """
 
 from __future__ import annotations
@@ -17,9 +20,11 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("cosim", "fmu_export", "fmu_controller", "fmu_plant")
-SLAVES = {"fmu_controller.fmu_slaves", "fmu_plant.fmu_slaves"}
-ROOMS = {"cosim.engine": 0, "cosim.study": 1, "cosim.campaign": 2, "cosim.cli": 3,
-         "cosim.__main__": 3}
+MODELS = ("fmu_controller", "fmu_plant")
+#: What a model package may never import: the FMI side and everything above it.
+ABOVE_MODELS = ("fmu_export", "pythonfmu", "fmpy", "cosim")
+ROOMS = {"cosim.engine": 0, "cosim.study": 1, "cosim.campaign": 2, "cosim.tune": 3,
+         "cosim.cli": 4, "cosim.__main__": 4}
 #: compatibility shims at the top of cosim: above every room they re-export from
 SHIMS = {"cosim.master", "cosim.ssp", "cosim.results", "cosim.metrics"}
 
@@ -48,14 +53,26 @@ def _imports(name: str, path: Path, top_level_only: bool = False) -> set[str]:
         elif isinstance(node, ast.ImportFrom):
             if node.level:
                 if node.level - 1 >= len(base) + (0 if base else 1):
-                    continue  # beyond the top: the bundled-FMU branch of a slave
+                    # past the top package (``from ..fmu_export import x`` in a bundle):
+                    # the name it reaches is the module named
+                    out.add(node.module or "")
+                    continue
                 pkg = base[: len(base) - (node.level - 1)]
                 mod = ".".join(pkg + ([node.module] if node.module else []))
             else:
                 mod = node.module or ""
             out.add(mod)
             out.update(f"{mod}.{a.name}" for a in node.names)
+        elif isinstance(node, ast.Call) and _is_dynamic_import(node) and node.args and \
+                isinstance(node.args[0], ast.Constant) and isinstance(node.args[0].value, str):
+            out.add(node.args[0].value)
     return out
+
+
+def _is_dynamic_import(node: ast.Call) -> bool:
+    f = node.func
+    name = f.attr if isinstance(f, ast.Attribute) else f.id if isinstance(f, ast.Name) else ""
+    return name in ("import_module", "__import__")
 
 
 def _graph() -> dict[str, set[str]]:
@@ -72,9 +89,23 @@ def _room(mod: str) -> int | None:
 
 def test_import_resolution_sees_relative_imports():
     graph = _graph()
-    assert "cosim.engine.safe_archive" in graph["cosim.engine.master"]
+    assert "cosim.engine.safe_archive" in graph["cosim.engine.units"]
     assert "cosim.campaign.table" in graph["cosim.campaign.report"]
     assert "fmu_export.model_description" in graph["fmu_export.pythonfmu_adapter"]
+
+
+def test_import_resolution_sees_every_import_statement(tmp_path):
+    """Function-level imports, relative imports past the top and import_module of a literal
+    all count (the rules below would otherwise miss an upward import)."""
+    src = tmp_path / "fmu_plant" / "probe.py"
+    src.parent.mkdir()
+    src.write_text("import importlib\n"
+                   "def f():\n    from fmu_export import build\n"
+                   "    from ..fmu_export.pythonfmu_adapter import FmiAdapter\n"
+                   "    return importlib.import_module('cosim.engine')\n")
+    found = _imports("fmu_plant.probe", src)
+    assert {"fmu_export", "fmu_export.pythonfmu_adapter", "cosim.engine"} <= found
+    assert "fmu_controller.declaration" in _graph()["fmu_export.build"]  # inside a function
 
 
 def test_no_import_circle():
@@ -123,12 +154,15 @@ def test_engine_knows_nothing_of_the_paper_or_the_models():
                                          "cosim.study", "cosim.campaign")) for d in deps), m
 
 
-def test_math_never_imports_fmi_code():
+def test_model_packages_never_import_fmi_code():
+    """No upward import at any level: the model packages import nothing of fmu_export,
+    pythonfmu, fmpy or cosim, anywhere in any module."""
+    bad = []
     for m, p in _modules().items():
-        if m.startswith(("fmu_controller", "fmu_plant")) and m not in SLAVES:
-            deps = _imports(m, p)
-            assert not any(d.split(".")[0] in ("fmu_export", "pythonfmu", "fmpy", "cosim")
-                           for d in deps), (m, sorted(deps))
+        if m.startswith(MODELS):
+            bad += [(m, d) for d in sorted(_imports(m, p))
+                    if d.split(".")[0] in ABOVE_MODELS]
+    assert bad == []
 
 
 def test_plant_borrows_nothing_from_the_controller():
@@ -137,12 +171,21 @@ def test_plant_borrows_nothing_from_the_controller():
             assert not any(d.startswith("fmu_controller") for d in _imports(m, p)), m
 
 
-def test_fmu_export_does_not_import_the_models_at_module_level():
+def test_fmu_export_stands_between_the_models_and_cosim():
+    """fmu_export may import the model packages (downwards), never cosim; and what imports
+    fmu_export is cosim or fmu_export itself, never a model package."""
     for m, p in _modules().items():
+        deps = _imports(m, p)
         if m.startswith("fmu_export"):
-            deps = _imports(m, p, top_level_only=True)
-            assert not any(d.startswith(("fmu_controller", "fmu_plant", "cosim"))
-                           for d in deps), m
+            assert not any(d.split(".")[0] == "cosim" for d in deps), m
+        if any(d.split(".")[0] == "fmu_export" for d in deps):
+            assert m.startswith(("fmu_export", "cosim")), m
+
+
+def test_the_fmu_slaves_live_in_fmu_export():
+    mods = _modules()
+    assert "fmu_export.fmu_slaves" in mods
+    assert not any(m.startswith(MODELS) and m.endswith("fmu_slaves") for m in mods)
 
 
 @pytest.mark.parametrize("module, names", [

@@ -70,9 +70,10 @@ def test_failed_run_exits_nonzero_and_keeps_rows(fmus, tmp_path, capsys):
 def test_validate_and_plot(fmus, ssp, tmp_path, capsys):
     assert cli(["validate", str(fmus["CDahlquist"])]) == 0
     assert "OK" in capsys.readouterr().out
-    assert cli(["validate", str(fmus["Ramp"])]) == 1  # pythonfmu: InitialUnknowns (fmpy)
+    assert cli(["validate", str(fmus["Ramp"])]) == 0  # pythonfmu: no InitialUnknowns: warned
     out = capsys.readouterr().out
-    assert "[fmpy]" in out and "warning: y: Real output without a unit" in out
+    assert "[fmpy] warning: ModelStructure/InitialUnknowns" in out
+    assert "warning: y: Real output without a unit" in out
     bad = tmp_path / "bad.fmu"
     bad.write_bytes(b"junk")
     assert cli(["validate", str(bad)]) == 1

@@ -201,16 +201,18 @@ def test_sample_aligned_shifts_controller_rows():
 
 
 def test_generated_loop_has_no_per_step_lookups(fmus):
-    from cosim.engine.master import _Plan
+    from cosim.engine.loopgen import compile_loop
+    from cosim.engine.plan import Plan
 
     m = Master(chain(fmus), step=0.1)
-    plan = _Plan(m, m._record_list(None))
+    plan = Plan(m, m._record_list(None))
     for u in plan.units:
         u.instantiate(False)
     try:
         plan.bind()
         rec = np.zeros((2, plan.nbus["Real"]))
-        plan.compile(0.0, 0.1, 1, rec, rec[:, :0].astype(np.int32), rec[:, :0].astype(np.int32))
+        compile_loop(plan, 0.0, 0.1, 1, rec, rec[:, :0].astype(np.int32),
+                     rec[:, :0].astype(np.int32))
         body = plan.source.split("for k in range")[1]
         assert "[" not in body.replace("rec_r[row]", "").replace("rec_i[row]", "").replace(
             "rec_b[row]", "")

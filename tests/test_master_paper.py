@@ -9,7 +9,7 @@ import json
 import numpy as np
 import pytest
 
-from bench.master_cases import build_paper_fmus, paper_ssp, reference_loop, run_libcosim
+from bench.master_cases import paper_ssp, reference_loop, run_libcosim
 from cosim.engine.master import Master
 from cosim.engine.results import sample_aligned
 
@@ -21,9 +21,9 @@ U = ["Controller.u[1]", "Controller.u[2]"]
 
 @pytest.fixture(scope="module")
 def ssp(tmp_path_factory):
-    d = tmp_path_factory.mktemp("paper")
-    build_paper_fmus(d / "fmus")
-    return paper_ssp(d, "IT2-AFSTC")
+    from _fmu_support import built_fmus
+
+    return paper_ssp(tmp_path_factory.mktemp("paper"), "IT2-AFSTC", built_fmus())
 
 
 @pytest.fixture(scope="module")

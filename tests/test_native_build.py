@@ -206,7 +206,7 @@ def test_config_build(tmp_path: Path) -> None:
     <Name>Reference (signal_reference_model.c), same variables as pythonfmu's; the reference
     publishes the pythonfmu reference's values bit for bit under fmpy (FMI 2.0 and 3.0)."""
     proc = _build(["--native", "--config", str(EXAMPLE_TOML), "--name", GENERIC_NAME,
-                   "--fmi", "2,3", "--out", str(tmp_path)])
+                   "--fmi", "2,3", "--platforms", "linux64", "--out", str(tmp_path)])
     assert proc.returncode == 0, proc.stderr
     for name in (GENERIC_NAME, f"{GENERIC_NAME}Reference"):
         py = _read_md(built_fmus() / f"{name}.fmu")
@@ -424,58 +424,84 @@ def test_parse_fmi_versions() -> None:
             parse_fmi_versions(bad)
 
 
-_MINI = b"""<?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="Mini" guid="{x}" description="d"
-    generationTool="pythonfmu" variableNamingConvention="structured">
-  <CoSimulation modelIdentifier="Mini" canGetAndSetFMUstate="true"
-      canNotUseMemoryManagementFunctions="true"/>
-  <DefaultExperiment startTime="0.0" stopTime="1.0" stepSize="0.1"/>
-  <VendorAnnotations><Tool name="it2afstc-fmu"><Build python="3.11"/></Tool></VendorAnnotations>
-  <ModelVariables>
-    <ScalarVariable name="u" valueReference="0" causality="input" variability="continuous">
-      <Real start="0.0"/></ScalarVariable>
-    <ScalarVariable name="y" valueReference="1" causality="output" variability="continuous"
-        initial="calculated"><Real unit="rad"/></ScalarVariable>
-    <ScalarVariable name="mode" valueReference="2" causality="parameter" variability="fixed">
-      <String start="dp5"/></ScalarVariable>
-    <ScalarVariable name="n" valueReference="3" causality="parameter" variability="fixed">
-      <Integer start="3"/></ScalarVariable>
-  </ModelVariables>
-  <ModelStructure>
-    <Outputs><Unknown index="2" dependencies="1"/></Outputs>
-    <InitialUnknowns><Unknown index="2" dependencies="3 4"/></InitialUnknowns>
-  </ModelStructure>
-</fmiModelDescription>"""
+def _mini():
+    """A small declaration: an input, a calculated output, a String and an Integer."""
+    from fmu_export.declaration import read_declaration
+
+    return read_declaration({
+        "model": "Mini", "description": "d", "experiment": (0.0, 1.0, 0.1),
+        "options": {"canGetAndSetFMUstate": True},
+        "variables": [
+            {"name": "u", "type": "Real", "causality": "input", "start": 0.0},
+            {"name": "y", "type": "Real", "causality": "output", "initial": "calculated",
+             "unit": "rad", "depends": ["u"], "init_depends": ["mode", "n"]},
+            {"name": "mode", "type": "String", "causality": "parameter", "start": "dp5"},
+            {"name": "n", "type": "Integer", "causality": "parameter", "start": 3}]})
 
 
 def test_native_model_description_fmi2() -> None:
+    from fmu_export.model_description import LOG_CATEGORIES, render_model_description
     from fmu_export.native_build import native_model_description
 
-    md = ET.fromstring(native_model_description(_MINI, "{g}", ["a.c", "a.h", "b.c"],
+    decl = _mini()
+    md = ET.fromstring(native_model_description(decl, "{g}", ["a.c", "a.h", "b.c"],
                                                 {"kind": "native"}, 2))
     assert md.get("guid") == "{g}" and "native_build" in md.get("generationTool")
     cs = md.find("CoSimulation")
     assert cs.get("canNotUseMemoryManagementFunctions") == "false"
     assert [f.get("name") for f in cs.iter("File")] == ["a.c", "b.c"]
     assert [b.attrib for b in md.iter("Build")] == [{"kind": "native"}]
-    assert _variables2(md) == _variables2(ET.fromstring(_MINI))
+    py = render_model_description(
+        decl.variables, model_name="Mini", guid="{x}", description="d", author="a",
+        version="1", license="MIT", generation_tool="t", cosim_options={},
+        log_categories=LOG_CATEGORIES, experiment=decl.experiment, build={})
+    assert _variables2(md) == _variables2(py)
+    assert _structure2(md) == _structure2(py)
+    assert [(u.get("index"), u.get("dependencies")) for u in md.iter("Unknown")] == \
+        [("2", "1"), ("2", "3 4")]
 
 
 def test_native_model_description_fmi3() -> None:
     from fmu_export.native_build import native_model_description
 
-    md = ET.fromstring(native_model_description(_MINI, "{g}", [], {"kind": "native"}, 3))
+    md = ET.fromstring(native_model_description(_mini(), "{g}", [], {"kind": "native"}, 3))
     assert md.get("fmiVersion") == "3.0" and md.get("instantiationToken") == "{g}"
     tags = [(el.tag, el.get("name"), el.get("valueReference")) for el in md.find("ModelVariables")]
     assert tags == [("Float64", "time", "4"), ("Float64", "u", "0"), ("Float64", "y", "1"),
                     ("String", "mode", "2"), ("Int32", "n", "3")]
     mode = md.find("ModelVariables/String")
     assert mode.get("start") is None and mode.find("Start").get("value") == "dp5"
+    assert md.find("ModelVariables/Float64[@name='y']").get("start") is None
     assert [(o.get("valueReference"), o.get("dependencies"))
             for o in md.iter("Output")] == [("1", "0")]
     assert [(o.get("valueReference"), o.get("dependencies"))
             for o in md.iter("InitialUnknown")] == [("1", "2 3")]
     assert md.find("Annotations/Annotation").get("type") == "it2afstc-fmu"
+
+
+def test_native_build_needs_no_pythonfmu_build(tmp_path: Path, monkeypatch) -> None:
+    """The native FMU is rendered from the declaration in-process: building one never calls
+    pythonfmu's builder (nor a child process that would)."""
+    import pythonfmu
+
+    from fmu_export import native_build
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the native build ran a pythonfmu build")
+
+    real_run = native_build.subprocess.run
+
+    def no_python_child(cmd, *args, **kwargs):
+        assert cmd[0] != sys.executable, "the native build started a Python child"
+        return real_run(cmd, *args, **kwargs)
+
+    monkeypatch.setattr(pythonfmu.FmuBuilder, "build_FMU", refuse)
+    monkeypatch.setattr(native_build.subprocess, "run", no_python_child)
+    path = native_build.build_native_fmu("Reference", tmp_path, 3)
+    assert path == tmp_path / "native-fmi3" / "Reference.fmu" and path.is_file()
+    with zipfile.ZipFile(path) as z:
+        names = z.namelist()
+    assert not any(n.startswith("resources/") for n in names)
 
 
 def test_unknown_name_refused(tmp_path: Path) -> None:

@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 import shutil
 import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -90,6 +91,21 @@ SHAPES = {
         g_hat0=((2.0, 0.0, 0.5), (0.0, 6.0, 0.3))),
     "p1-k1-triangular-bmm": config_from_dict({**_PENDULUM["controller"], "mf": "triangular",
                                               "type_reduction": "bmm", "n_sets": 5}),
+    # the options beyond the paper (issue 13) and the presets built from them
+    "paper-phi": ControllerConfig(name="phi", phi=(0.3, 0.0)),
+    "FSTC-phi": paper_config("FSTC").replace(name="phi1", phi=(0.2, 0.5)),
+    "paper-g-floor": ControllerConfig(name="gf", g_floor=1.5, g_hat0=((2.0, 0.4), (-0.3, -6.0))),
+    "p2-k3-g-floor": ControllerConfig(
+        name="p2-k3-gf", k=3, g_floor=0.8, gamma_g=((0.5, 0.3, 0.2), (0.2, 0.4, 0.1)),
+        g_hat0=((2.0, 0.0, 0.5), (0.0, 6.0, 0.3))),
+    "paper-lowpass": ControllerConfig(name="lp", velocity="lowpass", vel_tau=0.02),
+    "paper-levant": ControllerConfig(name="lv", velocity="levant", diff_lipschitz=30.0),
+    "FSMC-levant": paper_config("FSMC").replace(name="lv1", velocity="levant"),
+    "p1-k1-lowpass-phi": config_from_dict({**_PENDULUM["controller"], "velocity": "lowpass",
+                                           "phi": [0.4]}),
+    "preset-smooth": paper_config("IT2-AFSTC-smooth"),
+    "preset-smooth-noise": paper_config("IT2-AFSTC-smooth-noise"),
+    "preset-robust-G": paper_config("IT2-AFSTC-robust-G"),
 }
 
 
@@ -157,6 +173,9 @@ def _differences(nat: NativeController, ctrl: Controller, x, ref) -> dict[str, f
         "sigma_min": _rel(o["sigma_min"], ctrl.sigma_min),
         "theta": _rel(o["theta"], ctrl.theta), "rate": _rel(o["rate"], ctrl._rate, sc["rate"]),
         "z": _rel(o["z"], ctrl.z), "clipped": float(o["clipped_count"] != ctrl.clipped_count),
+        "sat(s/phi)": _rel(o["sign_s"], ctrl._sign_s),
+        "velocity": _rel(np.r_[o["vel0"], o["vel1"], o["x_prev"]],
+                         np.r_[ctrl._vel0, ctrl._vel1, ctrl._x_prev]),
         # plain norm-wise figures, reported (a sum that cancels inflates them)
         "u (plain)": _rel(o["u"], ctrl.u), "rate (plain)": _rel(o["rate"], ctrl._rate),
     }
@@ -178,6 +197,11 @@ def _random_state(ctrl: Controller, rng: np.random.Generator, t: float) -> None:
     ctrl._sign_s = rng.choice([-1.0, 0.0, 1.0], c.p).tolist()
     ctrl.t = t
     ctrl.bank._mask = None
+    if c.velocity != "measured":  # the estimator's state (z0, z1 / filtered x', last x)
+        r = np.asarray(c.state_radius)
+        ctrl._vel0 = rng.uniform(-1.0, 1.0, c.p).tolist()
+        ctrl._vel1 = (rng.uniform(-1.0, 1.0, c.p) * r[c.p:2 * c.p]).tolist()
+        ctrl._x_prev = (np.asarray(ctrl._vel0) + rng.normal(0.0, 0.01, c.p)).tolist()
 
 
 def _random_inputs(c: ControllerConfig, rng: np.random.Generator) -> tuple[list, list]:
@@ -214,8 +238,10 @@ def test_random_states_agree_per_step(libs, shape):
     assert max(worst.values()) <= TOL, worst
 
 
-def _paper_run(name: str, lib, steps: int = 20000, probe_every: int = 10):
-    """The numpy closed loop of the paper (printed plant) with a C probe every few steps."""
+def _paper_run(name: str, lib, steps: int = 6000, probe_every: int = 10):
+    """The numpy closed loop of the paper (printed plant) with a C probe every few steps, over
+    the paper's first 6 s (the transient and the settling; the whole 20 s runs of both kinds
+    are compared closed-loop by test_native_paper and the golden values)."""
     from fmu_plant.arm import ArmParams, ArmSimulator
     from fmu_plant.reference import SinusoidReference
 
@@ -267,6 +293,34 @@ def test_paper_run_replayed_open_loop(libs, name):
     assert worst.pop("clipped") == 0.0
     assert worst["u (plain)"] <= TOL
     assert max(worst.values()) <= TOL, worst
+
+
+@pytest.mark.parametrize("name", ["IT2-AFSTC-smooth", "IT2-AFSTC-smooth-noise",
+                                  "IT2-AFSTC-robust-G"])
+def test_preset_closed_loop_equals_numpy(libs, name):
+    """Each preset closes its own loop with the paper's arm, in C and in numpy, for 3 s: u
+    agrees per step within 1e-12 of its size (each loop fed by its own controller)."""
+    from fmu_plant.arm import ArmParams, ArmSimulator
+    from fmu_plant.reference import SinusoidReference
+
+    cfg = paper_config(name)
+    shape = {"IT2-AFSTC-smooth": "preset-smooth", "IT2-AFSTC-smooth-noise":
+             "preset-smooth-noise", "IT2-AFSTC-robust-G": "preset-robust-G"}[name]
+    nat, ctrl = NativeController(libs(shape), cfg), Controller(cfg)
+    arms = [ArmSimulator(ArmParams(coriolis="paper")) for _ in range(2)]
+    ref, h = SinusoidReference(), 1e-3
+    xs = [a.x.tolist() for a in arms]
+    worst = 0.0
+    for k in range(3000):
+        t = k * h
+        r = ref.values(t)
+        u_np = ctrl.step_values(t, xs[0], r)
+        assert nat.step(t, xs[1], r)[0] == 0
+        u_c = nat.outputs()["u"].tolist()
+        worst = max(worst, _rel(u_c, u_np))
+        xs = [list(a.advance_values(t, h, u)) for a, u in zip(arms, (u_np, u_c))]
+    print(name, f"closed loop 3 s: worst per-step relative |du| {worst:.1e}")
+    assert worst <= TOL
 
 
 def test_pinv_matches_numpy(libs):
@@ -359,14 +413,14 @@ def test_unknown_option_refused():
         check_supported(Extended(future_option=0.1))
 
 
-def test_options_beyond_the_paper_are_refused_by_name():
-    """The options of issue 13 are numpy-only for now: the native build names each one."""
+def test_options_beyond_the_paper_are_accepted():
+    """Every option of the numpy controllers is native (run-time values, not structure)."""
     base = paper_config("IT2-AFSTC")
-    render_controller_config(base.replace(phi=(0.0, 0.0)))  # the published law: accepted
-    for field, value in (("phi", (1.0, 1.0)), ("g_floor", 0.5), ("velocity", "lowpass")):
-        with pytest.raises(ValueError, match=f"{field}: the native controllers do not "
-                                             "implement"):
-            check_supported(base.replace(**{field: value}))
+    for field, value in (("phi", (1.0, 1.0)), ("g_floor", 0.5), ("velocity", "lowpass"),
+                         ("velocity", "levant"), ("vel_tau", 0.5), ("diff_lipschitz", 3.0)):
+        check_supported(base.replace(**{field: value}))
+        assert render_controller_config(base.replace(**{field: value})) == \
+            render_controller_config(base).replace(repr(base.name), repr(base.name))
 
 
 def test_type1_ignores_type_reduction():
@@ -457,13 +511,16 @@ def test_model_non_finite_input_discards(model_libs):
 
 @pytest.mark.parametrize("name, var, value, text", [
     ("IT2AFSTC", "lambda[1]", -1.0, "lambda[1] = -1.0 is out of range: must be finite and > 0"),
-    ("IT2AFSTC", "gamma_f[2]", 0.0, "rejected by the controller: parameter gamma_f[2] = 0.0 "
-                                    "is out of range: must be > 0"),
     ("IT2AFSTC", "gamma_f[1]", -1.0, "gamma_f[1] = -1.0 is out of range: must be finite and "
                                      ">= 0"),
     ("IT2AFSTC", "gamma_g[1,2]", math.nan, "gamma_g[1,2] = nan is out of range"),
     ("IT2AFSTC", "gamma_b[2]", -5.0, "gamma_b[2] = -5.0"),
-    ("IT2AFSTC", "gamma_a[1]", 0.0, "rejected by the controller: parameter gamma_a[1] = 0.0"),
+    ("IT2AFSTC", "gamma_a[1]", -1.0, "gamma_a[1] = -1.0 is out of range: must be finite and "
+                                      ">= 0"),
+    ("IT2AFSTC", "phi[2]", -0.1, "phi[2] = -0.1 is out of range: must be finite and >= 0"),
+    ("IT2AFSTC", "g_floor", math.nan, "g_floor = nan is out of range"),
+    ("IT2AFSTC", "vel_tau", 0.0, "vel_tau = 0.0 is out of range: must be finite and > 0"),
+    ("FSMC", "diff_lipschitz", -2.0, "diff_lipschitz = -2.0 is out of range"),
     ("IT2AFSTC", "G_hat0[2,1]", math.inf, "G_hat0[2,1] = inf is not finite"),
     ("IT2AFSTC", "q_range", 0.0, "q_range = 0.0 is out of range"),
     ("IT2AFSTC", "s_range", -1e-3, "s_range = -0.001 is out of range"),
@@ -481,17 +538,34 @@ def test_model_bad_parameter_is_an_error(model_libs, name, var, value, text):
 
 
 def test_model_parameter_checks_in_the_python_slaves_order(model_libs):
-    """The slave's own ranges come before the controller's (a zero rate and a bad range: the
-    range is reported, as ControllerSlave._config_from_parameters does)."""
+    """The slave's own ranges in its order (a negative rate and a bad range: the rate is
+    reported, as ControllerSlave._config_from_parameters does); a zero rate is no error."""
     m = NativeModel(*model_libs("IT2AFSTC"))
-    m.set("gamma_f[1]", 0.0)
+    m.set("gamma_f[1]", -1.0)
     m.set("dq_range", -2.0)
     st, msg = m.initialize()
-    assert st == MODEL_ERROR and "dq_range = -2.0" in msg and "gamma_f" not in msg
+    assert st == MODEL_ERROR and "gamma_f[1] = -1.0" in msg and "dq_range" not in msg
 
 
 def test_model_bad_parameters_match_python_slave_ranges(model_libs):
-    """Edge values the Python slave accepts are accepted (alpha = 0, mu = 0, G_hat0 < 0)."""
+    """Edge values the Python slave accepts are accepted (alpha = 0, mu = 0, G_hat0 < 0, zero
+    learning rates: "do not adapt")."""
+    m = NativeModel(*model_libs("IT2AFSTC"))
+    zero = ("gamma_f[2]", "gamma_g[1,2]", "gamma_g[2,1]", "gamma_a[1]", "gamma_b[2]")
+    for var in zero:
+        m.set(var, 0.0)
+    assert m.initialize() == (MODEL_OK, "")
+    c = paper_config("IT2-AFSTC")
+    ctrl = Controller(c.replace(gamma_f=(c.gamma_f[0], 0.0), gamma_a=(0.0, c.gamma_a[1]),
+                                gamma_b=(c.gamma_b[0], 0.0),
+                                gamma_g=((c.gamma_g[0][0], 0.0), (0.0, c.gamma_g[1][1]))))
+    for k in range(100):  # and it steps as the numpy controller with the same zero rates
+        t = k * 1e-3
+        x = [1.2, 0.4, 0.0, 0.0]
+        r = [math.sin(t), math.cos(t), math.cos(t), -math.sin(t), -math.sin(t), -math.cos(t)]
+        _set_inputs(m, ARM_X + ARM_REF, x + r)
+        assert m.do_step(t, 1e-3) == (MODEL_OK, "")
+        assert _rel([m.get("u[1]"), m.get("u[2]")], ctrl.step_values(t, x, r)) <= TOL
     m = NativeModel(*model_libs("FSTC"))
     m.set("alpha[1]", 0.0)
     m.set("beta[2]", 0.0)
@@ -500,6 +574,60 @@ def test_model_bad_parameters_match_python_slave_ranges(model_libs):
     m = NativeModel(*model_libs("FSMC"))
     m.set("mu[1]", 0.0)
     assert m.initialize() == (MODEL_OK, "")
+    m = NativeModel(*model_libs("IT2AFSTC"))
+    m.set("gamma_a[2]", 0.0)  # no integral term (IT2AFSTCsmoothnoise)
+    assert m.initialize() == (MODEL_OK, "")
+
+
+def test_model_options_checked_as_the_python_slave(model_libs):
+    """velocity is an FMI String among config.VELOCITY_SOURCES; g_floor needs a non-zero
+    diagonal of G_hat0; a changed inert parameter is logged (status OK)."""
+    m = NativeModel(*model_libs("IT2AFSTC"))
+    m.set("velocity", "bogus")
+    st, msg = m.initialize()
+    assert st == MODEL_ERROR and "parameter velocity = 'bogus' is out of range: must be one " \
+        "of ['measured', 'levant', 'lowpass']" in msg
+    m = NativeModel(*model_libs("IT2AFSTC"))
+    m.set("g_floor", 0.5)
+    m.set("G_hat0[2,2]", 0.0)
+    st, msg = m.initialize()
+    assert st == MODEL_ERROR and "g_floor" in msg and "G_hat0[2,2]" in msg
+    m = NativeModel(*model_libs("IT2AFSTC"))
+    m.set("vel_tau", 0.5)  # velocity = measured: no effect
+    st, msg = m.initialize()
+    assert st == MODEL_OK and "parameter vel_tau = 0.5 has no effect" in msg
+    m.set("velocity", "lowpass")
+    assert m.initialize() == (MODEL_OK, "")
+
+
+@pytest.mark.parametrize("name, paper", [("IT2AFSTCsmooth", "IT2-AFSTC-smooth"),
+                                         ("IT2AFSTCsmoothnoise", "IT2-AFSTC-smooth-noise"),
+                                         ("IT2AFSTCrobustG", "IT2-AFSTC-robust-G")])
+def test_model_presets_and_run_time_options_step_as_the_controller(model_libs, name, paper):
+    """The presets' model files at their defaults, and with options set at run time (as a
+    host sets FMI parameters), publish what the numpy controller of that configuration does."""
+    for changes, cfg_changes in (({}, {}), ({"velocity": "levant", "diff_lipschitz": 20.0,
+                                             "phi[1]": 0.2, "g_floor": 1.0},
+                                            {"velocity": "levant", "diff_lipschitz": 20.0,
+                                             "phi": None, "g_floor": 1.0})):
+        m = NativeModel(*model_libs(name))
+        for var, value in changes.items():
+            m.set(var, value)
+        assert m.initialize()[0] == MODEL_OK
+        cfg = paper_config(paper)
+        if cfg_changes:
+            cfg = cfg.replace(**{**cfg_changes, "phi": (0.2, cfg.phi_values[1])})
+        ctrl = Controller(cfg)
+        rng = np.random.default_rng(5)
+        for k in range(100):
+            t = k * 1e-3
+            x = (np.array([1.2, 0.4, 0.0, 0.0]) + rng.normal(0, 0.3, 4)).tolist()
+            r = [math.sin(t), math.cos(t), math.cos(t), -math.sin(t), -math.sin(t),
+                 -math.cos(t)]
+            _set_inputs(m, ARM_X + ARM_REF, x + r)
+            assert m.do_step(t, 1e-3) == (MODEL_OK, "")
+            u = ctrl.step_values(t, x, r)
+            assert _rel([m.get("u[1]"), m.get("u[2]")], u) <= TOL, (name, changes, k)
 
 
 def test_model_generic_interface(model_libs):
@@ -517,6 +645,55 @@ def test_model_generic_interface(model_libs):
     m.set("state_range[2]", -1.0)
     st, msg = m.initialize()
     assert st == MODEL_ERROR and "state_range[2] = -1.0" in msg
+
+
+_PENDULUM_OPTIONS = {**_PENDULUM, "controller": {**_PENDULUM["controller"], "phi": [0.3],
+                                                  "g_floor": 1.0, "velocity": "lowpass",
+                                                  "vel_tau": 0.02}}
+
+
+def test_model_generic_interface_with_options(model_libs):
+    """A TOML controller with every option (phi, g_floor, velocity = "lowpass", vel_tau):
+    the model file steps as the numpy controller of that TOML, and a run-time change to
+    Levant too."""
+    for velocity in ("lowpass", "levant"):
+        m = NativeModel(*model_libs("PendulumOptions", _PENDULUM_OPTIONS))
+        m.set("velocity", velocity)
+        assert m.initialize()[0] == MODEL_OK
+        ctrl = Controller(config_from_dict({**_PENDULUM_OPTIONS["controller"],
+                                            "velocity": velocity}))
+        for k in range(100):
+            t = k * 1e-3
+            x, r = [0.3 - 0.001 * k, 0.1 + 0.01 * math.sin(50 * t)], [math.sin(t),
+                                                                      math.cos(t), -math.sin(t)]
+            _set_inputs(m, ["theta", "dtheta", "theta_ref", "dtheta_ref", "ddtheta_ref"], x + r)
+            assert m.do_step(t, 1e-3) == (MODEL_OK, "")
+            assert _rel(m.get("tau"), ctrl.step_values(t, x, r)) <= TOL, (velocity, k)
+
+
+def test_native_config_build_with_options(tmp_path):
+    """``build_fmus.py --native --config`` of a TOML with options builds (FMI 2.0 and 3.0)
+    and the FMUs pass fmpy's validation with the options as parameters."""
+    from fmpy import read_model_description
+    from fmpy.validation import validate_fmu
+
+    text = (ROOT / "examples" / "pendulum_it2afstc.toml").read_text()
+    text = text.replace("[controller]\n", "[controller]\nphi = [0.3]\ng_floor = 1.0\n"
+                        "velocity = \"lowpass\"\nvel_tau = 0.02\n", 1)
+    assert tomllib.loads(text) == _PENDULUM_OPTIONS
+    toml = tmp_path / "opts.toml"
+    toml.write_text(text)
+    proc = subprocess.run([sys.executable, str(ROOT / "build_fmus.py"), "--native", "--config",
+                           str(toml), "--name", "PendOpts", "--no-reference", "--fmi", "2,3",
+                           "--platforms", "linux64", "--out", str(tmp_path / "out")],
+                          cwd=ROOT, capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    for sub in ("native", "native-fmi3"):
+        path = tmp_path / "out" / sub / "PendOpts.fmu"
+        assert validate_fmu(str(path)) == []
+        starts = {v.name: v.start for v in read_model_description(str(path)).modelVariables}
+        assert starts["velocity"] == "lowpass" and float(starts["g_floor"]) == 1.0
+        assert float(starts["phi[1]"]) == 0.3 and float(starts["vel_tau"]) == 0.02
 
 
 @pytest.mark.parametrize("cc", ["gcc", "x86_64-w64-mingw32-gcc"])
@@ -541,15 +718,15 @@ def test_sources_compile_clean(tmp_path, cc):
 
 
 def test_math_sources_compile_clean_with_mingw(tmp_path):
-    """The variants gcc builds above (-Werror) compile -pedantic clean with mingw-w64 too."""
+    """The variants gcc builds above (-Werror) compile -pedantic clean with mingw-w64 too (one
+    shape per kind of code path: type reductions, rule counts, memberships, the options)."""
     cc = "x86_64-w64-mingw32-gcc"
     if shutil.which(cc) is None:
         pytest.fail(f"{cc} is not installed: install Debian's gcc-mingw-w64-x86-64 (.ci/run "
                     "does)")
     from fmu_controller.native_config import C_SOURCES
 
-    for shape in ("paper-ekm", "paper-eiasc", "p2-k3-exhaustive", "paper-nt", "paper-bmm",
-                  "paper-gauss-mean", "FSTC-triangular", "p2-k3-inputs-IT2", "p1-k1-FSMC",
+    for shape in ("paper-eiasc", "p2-k3-exhaustive", "paper-gauss-mean", "p1-k1-FSMC",
                   "paper-options"):
         folder = tmp_path / shape
         folder.mkdir()

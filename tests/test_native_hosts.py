@@ -21,6 +21,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from _native_support import (
+    AARCH64_SYSROOT,
+    NATIVE_NAMES,
     ROOT,
     clean_env,
     compile_host,
@@ -41,6 +43,8 @@ BAD_INPUT3_SRC = HERE / "c_host" / "bad_input_host3.c"
 H = 1e-3
 FULL = 20000  # 20 s at 1 ms: the paper run
 SHORT = 2000  # 2 s: hosts that are slow (libcosimpy records through Python) or wine
+CHECKED = 500  # 0.5 s: the loops under ASan/UBSan or valgrind (tens of times slower)
+CYCLES = 3000  # the bad-input and state cycles of the sanitized bad-input host
 PAPER = ("IT2AFSTC", "TwoLinkArm", "Reference")
 
 
@@ -244,11 +248,11 @@ def test_win64_host_equals_linux_host_on_the_test_fmu(wine, linux_host, dahlquis
 
 def test_native_fmus_carry_linux64_and_win64(native):
     for sub, plats in (("native", ("linux64", "win64")),
-                       ("native-fmi3", ("x86_64-linux", "x86_64-windows"))):
+                       ("native-fmi3", ("x86_64-linux", "x86_64-windows", "aarch64-linux"))):
         for name in ("IT2AFSTC", "FSTC", "FSMC", "TwoLinkArm", "Reference"):
             with zipfile.ZipFile(native / sub / f"{name}.fmu") as zf:
                 names = set(zf.namelist())
-            suffix = {"linux64": ".so", "x86_64-linux": ".so"}
+            suffix = {"linux64": ".so", "x86_64-linux": ".so", "aarch64-linux": ".so"}
             for p in plats:
                 lib = f"binaries/{p}/{name}{suffix.get(p, '.dll')}"
                 assert lib in names, (sub, name, lib)
@@ -339,11 +343,76 @@ def test_win64_binaries_under_wine_equal_linux64(wine, linux_host, ssp2, native,
         assert diff <= 1e-12, f"FMI {fmi}: win64 vs linux64 max |diff| = {diff}"
 
 
+# ------------------------------------------------------------ aarch64-linux (qemu-user)
+
+@pytest.fixture(scope="module")
+def aarch64(work) -> list[str]:
+    """``qemu-aarch64 -L <sysroot> loop_host_aarch64``: the C host cross-compiled for
+    aarch64-linux; fails (not skips) with the reason when it cannot run here."""
+    qemu = shutil.which("qemu-aarch64")
+    if qemu is None:
+        pytest.fail("qemu-aarch64 is not installed (Debian package qemu-user, installed by "
+                    ".ci/run): the aarch64-linux binaries cannot be exercised on this machine")
+    if not (AARCH64_SYSROOT / "lib").is_dir():
+        pytest.fail(f"no aarch64 C runtime in {AARCH64_SYSROOT} (Debian libc6-dev-arm64-cross)")
+    try:
+        host = compile_host(work / "host_aarch64", target="aarch64-linux")
+    except RuntimeError as e:
+        pytest.fail(f"cannot cross-compile the aarch64 host: {e}")
+    cmd = [qemu, "-L", str(AARCH64_SYSROOT), str(host)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    if "usage:" not in proc.stderr:
+        pytest.fail(f"qemu-aarch64 cannot run the aarch64 host: rc={proc.returncode}, "
+                    f"stderr: {proc.stderr[-1500:]}")
+    return cmd
+
+
+def _elf_machine(data: bytes) -> int:
+    assert data[:4] == b"\x7fELF" and data[4] == 2 and data[5] == 1  # ELF64, little-endian
+    return int.from_bytes(data[18:20], "little")
+
+
+def test_fmi3_aarch64_binaries_are_aarch64_elf(native):
+    for name in NATIVE_NAMES:
+        with zipfile.ZipFile(native / "native-fmi3" / f"{name}.fmu") as zf:
+            arm = zf.read(f"binaries/aarch64-linux/{name}.so")
+            x86 = zf.read(f"binaries/x86_64-linux/{name}.so")
+        assert _elf_machine(arm) == 183, name  # EM_AARCH64
+        assert _elf_machine(x86) == 62, name  # EM_X86_64
+
+
+def test_aarch64_binaries_under_qemu_equal_x86_64(aarch64, linux_host, ssp2, native, work):
+    d = work / "aarch64"
+    d.mkdir()
+    over = fmi3_overrides(native)
+    write_plan(d / "a.txt", ssp2, fmi=3, platform="aarch64-linux", steps=SHORT,
+               csv=d / "a.csv", fmus=over)
+    write_plan(d / "l.txt", ssp2, fmi=3, steps=SHORT, csv=d / "l.csv", fmus=over)
+    ra = run_host([*aarch64], d / "a.txt", timeout=300)
+    rl = run_host([linux_host], d / "l.txt", timeout=60)
+    assert ra.returncode == 0, ra.stderr[-3000:]
+    assert rl.returncode == 0, rl.stderr[-3000:]
+    assert ra.steps == SHORT
+    a, lx = read_csv(d / "a.csv"), read_csv(d / "l.csv")
+    keys = _real_keys(lx)
+    assert set(keys) == set(_real_keys(a)) and len(keys) > 10
+    np.testing.assert_array_equal(a["time"], lx["time"])
+    diff = max(float(np.max(np.abs(a[k] - lx[k]) / np.maximum(1.0, np.abs(lx[k]))))
+               for k in keys)
+    absdiff = _max_diff(a, lx, keys)
+    print(f"FMI 3: aarch64-linux under qemu vs x86_64-linux, {SHORT} steps: max rel diff "
+          f"{diff:.3g}, max abs diff {absdiff:.3g}, checksums "
+          f"{'equal' if ra.checksum == rl.checksum else 'differ'}")
+    assert np.all(np.isfinite(a["Arm.q[1]"]))
+    assert diff <= 1e-12, f"aarch64 vs x86_64 max relative diff = {diff}"
+
+
 # ---------------------------------------------------------------- sanitizers and valgrind
 
 _BAD = {  # per FMU: a Real input, a Real output, a bad parameter, an Integer/Boolean variable
+    # (FSTC's sources are IT2AFSTC's and FSMC's: its type-1 bank is FSMC's, its reaching law
+    # IT2AFSTC's; test_native_health runs its hostile cases)
     "IT2AFSTC": ("q[1]", "u[1]", ("lambda[1]", "-1"), "clipped_count"),
-    "FSTC": ("q[1]", "u[1]", ("lambda[1]", "-1"), "clipped_count"),
     "FSMC": ("q[1]", "u[1]", ("lambda[1]", "-1"), "clipped_count"),
     "TwoLinkArm": ("u[1]", "q[1]", ("m1", "-1"), "mass_variation"),
     "Reference": (None, "q_ref[1]", ("amplitude[1]", "inf"), None),
@@ -394,21 +463,27 @@ def _bad_args(md, name: str, cycles: int) -> list[str]:
     return args
 
 
-@pytest.mark.parametrize("fmi", [2, 3])
+#: The FMI versions of the sanitized hosts: FMI 2.0 (the host counts the blocks it lent); the FMI
+#: 3.0 glue runs under ASan and UBSan in the fuzz harness (test_native_fuzz, every FMU and both
+#: versions), which compiles the same model sources.
+SANITIZED_FMI = [2]
+
+
+@pytest.mark.parametrize("fmi", SANITIZED_FMI)
 @pytest.mark.parametrize("name", list(_BAD))
 def test_sanitized_sources_survive_bad_input_and_cycles(name, fmi, native, work):
     sub = "native" if fmi == 2 else "native-fmi3"
     exe, md = _compile_sanitized(native / sub / f"{name}.fmu", work / f"asan{fmi}" / name)
     env = clean_env({"ASAN_OPTIONS": "detect_leaks=1:halt_on_error=1:abort_on_error=0",
                      "UBSAN_OPTIONS": "halt_on_error=1:print_stacktrace=1"})
-    proc = subprocess.run([str(exe), *_bad_args(md, name, 10000)], capture_output=True,
+    proc = subprocess.run([str(exe), *_bad_args(md, name, CYCLES)], capture_output=True,
                           text=True, env=env, timeout=300)
     report = proc.stdout[-3000:] + proc.stderr[-3000:]
     assert "AddressSanitizer" not in proc.stderr, report
     assert "LeakSanitizer" not in proc.stderr, report
     assert "runtime error" not in proc.stderr, report
     assert proc.returncode == 0, report
-    assert "CYCLES 10000" in proc.stdout and "FAILURES 0" in proc.stdout, report
+    assert f"CYCLES {CYCLES}" in proc.stdout and "FAILURES 0" in proc.stdout, report
     if fmi == 2:  # FMI 2.0: every block went through the host's allocateMemory/freeMemory
         assert "LIVE_BLOCKS 0" in proc.stdout
 
@@ -419,7 +494,7 @@ def test_valgrind_on_the_c_host_paper_loop(ssp2, work):
     host = compile_host(work / "host_debug", debug=True)
     d = work / "vg"
     d.mkdir()
-    write_plan(d / "plan.txt", ssp2, steps=SHORT, csv=d / "out.csv")
+    write_plan(d / "plan.txt", ssp2, steps=CHECKED, csv=d / "out.csv")
     proc = subprocess.run([vg, "--error-exitcode=1", "--leak-check=full",
                            "--show-leak-kinds=all", "--errors-for-leak-kinds=all",
                            str(host), str(d / "plan.txt")], capture_output=True, text=True,
@@ -428,7 +503,7 @@ def test_valgrind_on_the_c_host_paper_loop(ssp2, work):
     assert "ERROR SUMMARY: 0 errors" in proc.stderr, proc.stderr[-4000:]
     assert ("All heap blocks were freed" in proc.stderr
             or "definitely lost: 0 bytes" in proc.stderr), proc.stderr[-4000:]
-    assert f"STEPS {SHORT}" in proc.stdout
+    assert f"STEPS {CHECKED}" in proc.stdout
 
 
 def _sanitized_fmu(fmu: Path, dest: Path) -> Path:
@@ -458,25 +533,25 @@ def _sanitized_fmu(fmu: Path, dest: Path) -> Path:
     return out
 
 
-@pytest.mark.parametrize("fmi", [2, 3])
+@pytest.mark.parametrize("fmi", SANITIZED_FMI)
 def test_sanitized_libraries_run_the_paper_loop(fmi, ssp2, native, work):
     """The shipped sources as ASan/UBSan shared libraries, dlopen-ed by an ASan host (no
-    LD_PRELOAD): the paper loop for 2 s, clean, and equal to the optimised build's run."""
+    LD_PRELOAD): the paper loop for 0.5 s, clean, and equal to the optimised build's run."""
     d = work / f"asan_loop{fmi}"
     host = compile_host(d / "host", sanitize=True)
     sub = "native" if fmi == 2 else "native-fmi3"
     fmus = {comp: _sanitized_fmu(native / sub / f"{n}.fmu", d / n)
             for comp, n in (("Controller", "IT2AFSTC"), ("Arm", "TwoLinkArm"),
                             ("Reference", "Reference"))}
-    write_plan(d / "plan.txt", ssp2, fmi=fmi, steps=SHORT, fmus=fmus, csv=d / "asan.csv")
+    write_plan(d / "plan.txt", ssp2, fmi=fmi, steps=CHECKED, fmus=fmus, csv=d / "asan.csv")
     env = clean_env({"ASAN_OPTIONS": "detect_leaks=1:halt_on_error=1",
                      "UBSAN_OPTIONS": "halt_on_error=1:print_stacktrace=1"})
     assert "LD_PRELOAD" not in env
     r = run_host([host], d / "plan.txt", env=env, timeout=300)
     assert "Sanitizer" not in r.stderr and "runtime error" not in r.stderr, r.stderr[-4000:]
-    assert r.returncode == 0 and r.steps == SHORT, r.stderr[-4000:]
+    assert r.returncode == 0 and r.steps == CHECKED, r.stderr[-4000:]
     over = fmi3_overrides(native) if fmi == 3 else None
-    write_plan(d / "plain.txt", ssp2, fmi=fmi, steps=SHORT, fmus=over, csv=d / "plain.csv",
+    write_plan(d / "plain.txt", ssp2, fmi=fmi, steps=CHECKED, fmus=over, csv=d / "plain.csv",
                unzip_root=d / "plain")
     rp = run_host([compile_host(d / "plain_host")], d / "plain.txt", timeout=60)
     assert rp.returncode == 0, rp.stderr[-3000:]

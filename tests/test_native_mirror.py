@@ -99,7 +99,11 @@ def test_arm_centres_equal_numpy_per_step(model_libs, name, paper):
     m = NativeModel(*model_libs(name))
     for nm, v in ARM_CENTRES.items():
         m.set(nm, v)
-    assert m.initialize() == (MODEL_OK, "")
+    status, log = m.initialize()
+    assert status == MODEL_OK
+    # s has no universe of its own without the fuzzy gains: s_centre is inert, and logged
+    inert = [] if name == "IT2AFSTC" else [nm for nm in ARM_CENTRES if nm.startswith("s_")]
+    assert [ln.split(" = ")[0].removeprefix("parameter ") for ln in log.splitlines()] == inert
     cfg = paper_config(paper).replace(state_centre=ARM_STATE_CENTRE, s_centre=ARM_S_CENTRE)
     worst, clipped = _compare_arm(m, Controller(cfg), 300, seed=7)
     assert worst <= TOL
@@ -280,22 +284,24 @@ def build_signal_model(toml: dict, folder: Path) -> tuple[Path, list]:
     from _native_controller import CFLAGS, EXPORT_C, MODEL_SHIM, _native_variables
 
     from fmu_export import native_build
-    from fmu_plant.fmu_slaves import GenericReference
+    from fmu_export.fmu_slaves import GenericReference
 
     cls = type("SigRef", (GenericReference,), {"fmu_config": json.dumps(toml)})
-    xml = ET.tostring(cls(instance_name="native-test").to_xml())
+    slave = cls(instance_name="native-test")
+    xml = ET.tostring(slave.to_xml())
     nv = _native_variables()
     variables = nv.parse_variables(xml)
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "model_variables.h").write_text(nv.variables_header(variables, "SigRef", "{t}"))
     (folder / "model_variables.c").write_text(nv.variables_source(variables))
     (folder / "signal_reference_config.h").write_text(
-        native_build._signal_reference_header(toml, xml))
+        native_build._signal_reference_header(toml, slave.declaration))
     plant = ROOT / "fmu_plant" / "c"
     lib = folder / "libsig.so"
     cmd = ["gcc", *CFLAGS, "-shared", f"-I{folder}", f"-I{plant}", f"-I{EXPORT_C}",
            str(plant / "signal_reference.c"), str(plant / "signal_reference_model.c"),
-           str(folder / "model_variables.c"), str(MODEL_SHIM), "-lm", "-o", str(lib)]
+           str(folder / "model_variables.c"), str(EXPORT_C / "model_common.c"),
+           str(MODEL_SHIM), "-lm", "-o", str(lib)]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     return lib, variables

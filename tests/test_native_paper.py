@@ -4,6 +4,7 @@ relative on a short horizon."""
 
 from __future__ import annotations
 
+import io
 import json
 import zipfile
 
@@ -17,6 +18,7 @@ from fmu_export import native_cache
 
 pytestmark = pytest.mark.fmu
 NAMES = ["IT2AFSTC", "FSTC", "FSMC", "TwoLinkArm", "Reference"]
+PRESET_FMUS = ["IT2AFSTCsmooth", "IT2AFSTCsmoothnoise", "IT2AFSTCrobustG"]
 T_END, SS_START = 2.0, 0.5
 METRICS = ("rms_e", "rms_e_ss", "max_e_ss", "iae", "tv_u", "tv_u_per_s_ss", "peak_u",
            "chattering_ss")
@@ -24,11 +26,21 @@ METRICS = ("rms_e", "rms_e_ss", "max_e_ss", "iae", "tv_u", "tv_u_per_s_ss", "pea
 
 @pytest.fixture(scope="module")
 def fmu_dir(tmp_path_factory):
+    """The suite's builds copied in (fresh: nothing rebuilt) but for the native Reference,
+    which is missing and so built here."""
+    import shutil
+
+    from _fmu_support import built_fmus
+    from _native_support import native_fmus
+
     d = tmp_path_factory.mktemp("native_paper_fmus")
-    load_build_script().ensure_built(d, NAMES)
-    built = native_cache.ensure_native_built(d, NAMES)
-    assert sorted(p.stem for p in built) == sorted(NAMES)
-    assert all(p.parent == d / "native" for p in built)
+    (d / "native").mkdir()
+    for n in NAMES + PRESET_FMUS:
+        shutil.copy2(built_fmus() / f"{n}.fmu", d)
+        if n != "Reference":
+            shutil.copy2(native_fmus() / "native" / f"{n}.fmu", d / "native")
+    assert load_build_script().ensure_built(d, NAMES + PRESET_FMUS) == []
+    assert native_cache.ensure_native_built(d, NAMES) == [d / "native" / "Reference.fmu"]
     return d
 
 
@@ -75,8 +87,6 @@ def test_native_study_equals_pythonfmu_and_in_process_studies(fmu_dir, tmp_path)
     print(f"native study vs pythonfmu / in-process, {T_END} s: max relative metric "
           f"difference {worst:.3g}")
     # the native study ran the native FMUs: its SSPs hold them
-    import io
-
     with zipfile.ZipFile(tmp_path / "native" / "paper_IT2-AFSTC.ssp") as z:
         fmu = z.read("resources/Controller.fmu")
     with zipfile.ZipFile(io.BytesIO(fmu)) as z:
@@ -85,13 +95,28 @@ def test_native_study_equals_pythonfmu_and_in_process_studies(fmu_dir, tmp_path)
     assert "native FMUs" in (tmp_path / "native" / "report.md").read_text()
 
 
-def test_cli_paper_native(fmu_dir, tmp_path, capsys):
+def test_cli_paper_native_runs_the_presets_too(fmu_dir, tmp_path, capsys):
+    """``cosim paper --native``: the paper's runs and the presets beyond the paper, each
+    preset through its own native FMU, with the in-process run's metrics."""
+    from cosim.study.experiments import BEYOND_PAPER_RUNS
+
     rc = cosim_main(["paper", "--native", "--fmu-dir", str(fmu_dir), "--out",
                      str(tmp_path / "out"), "--t-end", "0.5", "--ss-start", "0.1",
                      "--no-figures", "--quiet"])
     assert rc == 0, capsys.readouterr()
     metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert sorted(metrics) == sorted(r.name for r in PAPER_RUNS + BEYOND_PAPER_RUNS)
     assert all(m["status"] == "ok" for m in metrics.values())
+    inproc = run_paper_in_process(tmp_path / "inproc", t_end=0.5, ss_start=0.1,
+                                  runs=BEYOND_PAPER_RUNS, figures=False)["metrics"]
+    for run in BEYOND_PAPER_RUNS:
+        for key in METRICS:
+            np.testing.assert_allclose(metrics[run.name][key], inproc[run.name][key],
+                                       rtol=1e-6, atol=1e-12, err_msg=f"{run.name} {key}")
+    with zipfile.ZipFile(tmp_path / "out" / "paper_IT2-AFSTC-smooth.ssp") as z:
+        controller = io.BytesIO(z.read("resources/Controller.fmu"))
+    assert "sources/fmi2_glue.c" in zipfile.ZipFile(controller).namelist()  # the native one
+    assert "beyond the paper" in (tmp_path / "out" / "report.md").read_text()
 
 
 def test_cli_paper_native_refuses_in_process(tmp_path, capsys):

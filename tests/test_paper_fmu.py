@@ -17,9 +17,16 @@ NAMES = ["IT2AFSTC", "FSMC", "TwoLinkArm", "Reference"]
 
 @pytest.fixture(scope="module")
 def fmu_dir(tmp_path_factory):
+    """The suite's build copied in but for the Reference FMU, which is missing and so built."""
+    import shutil
+
+    from _fmu_support import built_fmus
+
     d = tmp_path_factory.mktemp("paper_fmus")
+    for name in NAMES[:-1]:
+        shutil.copy2(built_fmus() / f"{name}.fmu", d)
     built = load_build_script().ensure_built(d, NAMES)
-    assert sorted(p.stem for p in built) == sorted(NAMES)
+    assert [p.name for p in built] == ["Reference.fmu"]
     return d
 
 

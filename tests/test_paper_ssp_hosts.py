@@ -15,18 +15,18 @@ from cosim.engine.master import Master
 from cosim.engine.ssp import System, read_system, write_ssp
 from cosim.study.experiments import PAPER_RUNS
 from cosim.study.inprocess import run_closed_loop
-from cosim.study.paper_fmu import load_build_script, trajectory_from_result, write_run_ssp
+from cosim.study.paper_fmu import trajectory_from_result, write_run_ssp
 from cosim.study.paper_ssp import paper_connections
 
-NAMES = ["IT2AFSTC", "FSTC", "FSMC", "TwoLinkArm", "Reference"]
-T = 2.0
+T = 1.0  # the run alone against the study
+T_HOSTS = 0.5  # the foreign hosts against this master (a difference shows from the first step)
 
 
 @pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
-    d = tmp_path_factory.mktemp("ssp_fmus")
-    load_build_script().ensure_built(d, NAMES)
-    return d
+def fmu_dir():
+    from _fmu_support import built_fmus
+
+    return built_fmus()
 
 
 @pytest.mark.parametrize("run", PAPER_RUNS, ids=[r.name for r in PAPER_RUNS])
@@ -58,7 +58,7 @@ def test_high_gain_ssp_carries_its_gains(fmu_dir, tmp_path):
 
 @pytest.mark.parametrize("run", PAPER_RUNS, ids=[r.name for r in PAPER_RUNS])
 def test_foreign_hosts_equal_this_master_in_jacobi(fmu_dir, tmp_path, run):
-    ssp = write_run_ssp(tmp_path, run, fmu_dir, t_end=T)
+    ssp = write_run_ssp(tmp_path, run, fmu_dir, t_end=T_HOSTS)
     rows = {r.host: r for r in xc.crosscheck(ssp, step=run.h,
                                              hosts=["libcosim", "ecos", "fmpy-container"])}
     assert rows["libcosim"].status == "ok", rows["libcosim"].error

@@ -4,7 +4,9 @@ Every dask worker runs its co-simulations in a child (``python -c "from
 cosim.campaign.child import child_main; child_main()"``) that keeps its ``Master`` objects;
 the process handle, the pipe protocol and dying with the parent are the engine's
 (:mod:`cosim.engine.isolate`: :class:`Child`, :class:`ChildDied`). The child side
-(:func:`child_main`) warms systems up, simulates one run and classifies it into a row. After
+(:func:`child_main`) warms systems up, simulates one run and classifies it into a row, writing
+the period and component it is in to the parent's progress page (so a crash or a hang still
+gives a row with the time reached and the component that was running). After
 a failed row the worker replaces its child (:mod:`cosim.campaign.execute`), so an FMU that
 returned fmi2Fatal (and may not be called again in that process) never fails later runs.
 """
@@ -23,7 +25,14 @@ from typing import Any
 
 import numpy as np
 
-from ..engine.isolate import THREAD_ENV, Child, ChildDied, die_with_parent, signal_name
+from ..engine.isolate import (
+    THREAD_ENV,
+    Child,
+    ChildDied,
+    die_with_parent,
+    map_progress,
+    signal_name,
+)
 from ..engine.isolate import send_msg as _send
 
 __all__ = ["THREAD_ENV", "Child", "ChildDied", "child_main", "signal_name"]
@@ -37,6 +46,7 @@ def child_main() -> None:
     sys.stdout = sys.stderr
     inp = sys.stdin.buffer
     masters: dict[str, Any] = {}
+    pages: dict[str, Any] = {}
     while True:
         head = inp.read(8)
         if len(head) < 8:
@@ -46,7 +56,12 @@ def child_main() -> None:
             if msg.get("cmd") == "warm":
                 _send(out, _warm(msg, masters))
                 continue
-            row = _simulate(msg, masters)
+            progress = None
+            if msg.get("progress"):
+                if msg["progress"] not in pages:
+                    pages[msg["progress"]] = map_progress(msg["progress"])
+                progress = pages[msg["progress"]]
+            row = _simulate(msg, masters, out, progress)
         except Exception as e:  # a bug or an unexpected error: a failed row, not a dead child
             row = {"status": "failed", "error": f"{type(e).__name__}: {e}".splitlines()[0],
                    "t_end": math.nan, "steps": 0, "sim_s": math.nan, "metrics": None,
@@ -85,8 +100,14 @@ def _master_for(msg: dict[str, Any], masters: dict[str, Any]) -> Any:
     return master
 
 
-def _simulate(msg: dict[str, Any], masters: dict[str, Any]) -> dict[str, Any]:
-    """Run one co-simulation and classify it (runs inside the child process)."""
+def _simulate(msg: dict[str, Any], masters: dict[str, Any], out: Any = None,
+              progress: Any = None) -> dict[str, Any]:
+    """Run one co-simulation and classify it (runs inside the child process).
+
+    With ``out`` (the pipe to the parent) a ``start`` message (the master's order, start
+    time and step) goes first, and ``progress`` (the parent's page, :func:`map_progress`)
+    is written at every period, so the parent names the component and the time reached
+    when the process dies."""
     from ..engine.master import MasterError
 
     s = msg["settings"]
@@ -97,12 +118,20 @@ def _simulate(msg: dict[str, Any], masters: dict[str, Any]) -> dict[str, Any]:
     except MasterError as e:
         row.update(status="failed", error=str(e).splitlines()[0])
         return row
-    record = list(dict.fromkeys([*s["error"], *s["control"], *s["state"]]))
+    from .spec import metric_terms
+
+    record = list(dict.fromkeys(v for e in [*s["error"], *s["control"], *s["state"]]
+                                for v in metric_terms(e)))
+    if out is not None:
+        _send(out, {"type": "start", "order": list(master.order),
+                    "t0": float(msg["start_time"] or 0.0), "step": float(master.step)})
     t0 = time.perf_counter()
     try:
         # a run whose state leaves [-diverge, diverge] stops there (classified diverged below)
         res = master.run(stop_time=s["stop_time"], params=msg["params"], record=record,
-                         quiet=True, stop_if=dict.fromkeys(s["state"], s["diverge"]))
+                         quiet=True, stop_if={v: s["diverge"] for v in s["state"]
+                                                  if " - " not in v},
+                         progress=progress)
     except MasterError as e:
         row.update(status="failed", error=str(e).splitlines()[0],
                    sim_s=time.perf_counter() - t0)
@@ -120,7 +149,7 @@ def _classify(res: Any, s: Mapping[str, Any], row: dict[str, Any]) -> dict[str, 
     data = res.data
     h = float(s["step"])
     t_stop = float(s["stop_time"])
-    states = np.column_stack([data[v] for v in s["state"]]) if s["state"] else None
+    states = np.column_stack([_column(data, v) for v in s["state"]]) if s["state"] else None
     row["t_end"] = float(data["time"][-1]) if len(data) else 0.0
     if states is not None and len(states):
         bad = ~np.isfinite(states) | (np.abs(states) > s["diverge"])
@@ -140,8 +169,8 @@ def _classify(res: Any, s: Mapping[str, Any], row: dict[str, Any]) -> dict[str, 
             row.update(status="failed", error=first, log="\n".join(fail.get("log") or []))
         return row
     al = sample_aligned(data, s["sampled"])
-    e = np.column_stack([al[v] for v in s["error"]])
-    u = np.column_stack([al[v] for v in s["control"]])
+    e = np.column_stack([_column(al, v) for v in s["error"]])
+    u = np.column_stack([_column(al, v) for v in s["control"]])
     t = al["time"]
     if not (np.isfinite(e).all() and np.isfinite(u).all()):
         row.update(status="diverged", error="non-finite error or control")
@@ -151,3 +180,12 @@ def _classify(res: Any, s: Mapping[str, Any], row: dict[str, Any]) -> dict[str, 
     peak = float(np.abs(e[window]).max()) if window.any() else math.inf
     row["status"] = "bounded" if peak < s["bound"] else "unbounded"
     return row
+
+
+def _column(data: Any, entry: str) -> np.ndarray:
+    """The column of a ``[metrics]`` entry: a variable, or the difference ``A.x - B.y``."""
+    from .spec import metric_terms
+
+    terms = metric_terms(entry)
+    col = np.asarray(data[terms[0]], dtype=float)
+    return col - np.asarray(data[terms[1]], dtype=float) if len(terms) == 2 else col

@@ -11,9 +11,16 @@ import argparse
 import sys
 from typing import Any
 
-from .spec import CampaignError
+__all__ = ["add_cluster_options", "add_sweep_parser", "cmd_sweep"]
 
-__all__ = ["add_sweep_parser", "cmd_sweep"]
+
+def add_cluster_options(p: argparse.ArgumentParser) -> None:
+    """``--workers N | --scheduler ADDRESS``: where a campaign's (or a tuning's) runs go."""
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--workers", type=int, default=None,
+                   help="worker processes of the local cluster (default: the core count)")
+    g.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="submit to an existing dask scheduler, e.g. tcp://host:8786")
 
 
 def add_sweep_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -25,11 +32,7 @@ def add_sweep_parser(subparsers: Any) -> argparse.ArgumentParser:
                     "results.csv/.npz, campaign.json and report.md with figures.")
     p.add_argument("spec", help="campaign spec (TOML)")
     p.add_argument("--out", required=True, help="output folder")
-    g = p.add_mutually_exclusive_group()
-    g.add_argument("--workers", type=int, default=None,
-                   help="worker processes of the local cluster (default: the core count)")
-    g.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="submit to an existing dask scheduler, e.g. tcp://host:8786")
+    add_cluster_options(p)
     p.add_argument("--resume", action="store_true",
                    help="continue an interrupted campaign in --out (same spec only)")
     p.add_argument("--fmu-dir", default=None,
@@ -46,22 +49,17 @@ def add_sweep_parser(subparsers: Any) -> argparse.ArgumentParser:
 def cmd_sweep(args: argparse.Namespace) -> int:
     """Handler of ``cosim sweep``: 0 when every run finished (whatever its status), 2 when
     the campaign cannot start."""
-    import signal
-
+    from ..engine.interrupt import sigterm_as_interrupt
     from .execute import prepare, run_campaign  # dask, scipy: only when sweeping
     from .spec import load_spec
 
-    def on_term(signum: int, frame: Any) -> None:  # SIGTERM ends like Ctrl-C: the cluster
-        raise KeyboardInterrupt                    # and the children are shut down
-
-    previous = signal.signal(signal.SIGTERM, on_term)
-    try:
+    with sigterm_as_interrupt():  # the cluster and the children are shut down
         return _sweep(args, prepare, run_campaign, load_spec)
-    finally:
-        signal.signal(signal.SIGTERM, previous)
 
 
 def _sweep(args: argparse.Namespace, prepare: Any, run_campaign: Any, load_spec: Any) -> int:
+    from .spec import CampaignError, name_spec_file
+
     try:
         spec = load_spec(args.spec, fmu_dir=args.fmu_dir)
         if args.check:
@@ -73,7 +71,7 @@ def _sweep(args: argparse.Namespace, prepare: Any, run_campaign: Any, load_spec:
     except (CampaignError, OSError) as e:
         if getattr(args, "debug", False):
             raise
-        print(f"cosim sweep: error: {e}", file=sys.stderr)
+        print(f"cosim sweep: error: {name_spec_file(str(e), args.spec)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"cosim sweep: interrupted; the rows written so far are in {args.out}; "

@@ -34,9 +34,17 @@ from .table import (
     write_binary_table,
     write_csv,
 )
-from .values import SYSTEM_PARAMS, SystemTemplate, resolve_system, validate_names, validate_runs
+from .values import (
+    SYSTEM_PARAMS,
+    SystemTemplate,
+    channel_info,
+    resolve_system,
+    validate_names,
+    validate_runs,
+)
 
-__all__ = ["CampaignPlugin", "execute_run", "make_client", "prepare", "run_campaign"]
+__all__ = ["CampaignPlugin", "execute_run", "make_client", "prepare", "run_campaign",
+           "run_settings", "system_keys"]
 
 
 _WORKER_STATE: dict[str, dict[str, Any]] = {}
@@ -145,20 +153,19 @@ def execute_run(campaign_key: str, system_key: str, run_id: int, params: dict[st
            "settings": settings}
     with _CHILD_LOCK:
         child = _child_for(state["dir"])
+        start: dict[str, Any] = {}
         try:
-            row = child.call(msg, settings.get("timeout_s"))
+            child.progress.reset()
+            row = _request(child, {**msg, "progress": str(child.progress.path)},
+                           settings.get("timeout_s"), start)
         except ChildDied as e:
             _CHILD.pop("child", None)
+            where = child.progress.read()
             try:
                 child.close()
             except Exception:
                 pass
-            if e.timeout:
-                err = f"timeout: the run exceeded {settings.get('timeout_s')} s and was killed"
-            else:
-                err = f"FMU crashed the co-simulation process ({signal_name(e.code)})"
-            row = {"status": "failed", "error": err, "log": e.tail, "t_end": math.nan,
-                   "steps": 0, "sim_s": math.nan, "metrics": None}
+            row = _died_row(e, where, start, settings)
         else:
             if row.get("status") == "failed":
                 # a failed run may leave an FMU that returned fmi2Fatal (never to be called
@@ -177,6 +184,41 @@ def execute_run(campaign_key: str, system_key: str, run_id: int, params: dict[st
     return row
 
 
+def _request(child: Child, msg: dict[str, Any], timeout: float | None,
+             start: dict[str, Any]) -> dict[str, Any]:
+    """Send one run to the child and return its row; its ``start`` message (the master's
+    order, start time and step) is kept in ``start``."""
+    try:
+        child.err.truncate(0)
+    except OSError:
+        pass
+    deadline = None if timeout is None else time.monotonic() + timeout
+    child.send(msg)
+    while True:
+        reply = child.recv(deadline)
+        if reply.get("type") != "start":
+            return reply
+        start.update(reply)
+
+
+def _died_row(e: ChildDied, where: tuple[int, int], start: Mapping[str, Any],
+              settings: Mapping[str, Any]) -> dict[str, Any]:
+    """The row of a run whose child crashed or was killed at its timeout: the time and the
+    steps completed and the component that was running (from the progress page)."""
+    k, unit = where
+    order = list(start.get("order", ()))
+    comp = order[unit - 1] if 0 < unit <= len(order) else None
+    t = float(start["t0"]) + k * float(start["step"]) if start else math.nan
+    at = (f" in component {comp} in the step from t={t:.9g}" if comp else "") + \
+        (f" ({k} steps completed)" if start else "")
+    if e.timeout:
+        err = f"timeout: the run exceeded {settings.get('timeout_s')} s and was killed{at}"
+    else:
+        err = f"FMU crashed the co-simulation process ({signal_name(e.code)}){at}"
+    return {"status": "failed", "error": err, "log": e.tail, "t_end": t,
+            "steps": k if start else 0, "sim_s": math.nan, "metrics": None}
+
+
 def _progress(total: int, initial: int, quiet: bool):
     if quiet:
         return None
@@ -188,7 +230,9 @@ def _progress(total: int, initial: int, quiet: bool):
                 disable=not sys.stderr.isatty())
 
 
-def _settings(spec: CampaignSpec) -> dict[str, Any]:
+def run_settings(spec: CampaignSpec) -> dict[str, Any]:
+    """What every run of the campaign shares (the task's ``settings``): horizon, step,
+    algorithm, the metrics' variables and the status thresholds, the timeout."""
     return {"stop_time": spec.stop_time, "step": spec.step, "algorithm": spec.algorithm,
             "ss_start": spec.ss_start, "error": spec.error_vars, "control": spec.control_vars,
             "state": spec.state_vars, "sampled": spec.sampled, "bound": spec.bound,
@@ -198,17 +242,24 @@ def _settings(spec: CampaignSpec) -> dict[str, Any]:
 def prepare(spec: CampaignSpec, build: bool = True):
     """Expand and validate the runs and resolve the FMUs: everything a campaign checks
     before the first run. Returns ``(runs, systems, files)``."""
-    if spec.paper_loop:
-        keys = [str(c) for c in spec.grid.get("controller", [spec.controller])]
-    else:
-        keys = ["ssp"]
-    systems, files, mds = resolve_system(spec, keys, build)
+    systems, files, mds = resolve_system(spec, system_keys(spec), build)
     for k, tpl in systems.items():
         SYSTEM_PARAMS[k] = dict(tpl.parameters)
     validate_names(spec, mds)
     runs = expand_runs(spec)
     validate_runs(spec, runs, mds)
+    spec.channels = channel_info(spec, mds)
     return runs, systems, files
+
+
+def system_keys(spec: CampaignSpec) -> list[str]:
+    """The campaign's system keys: the controllers of the axis (paper loop: FMU names; SSP:
+    names of the controllers swapped in), or ``"ssp"`` for an SSP system as it is."""
+    if spec.paper_loop:
+        return [str(c) for c in spec.grid.get("controller", [spec.controller])]
+    if "controller" in spec.grid:
+        return [str(c) for c in spec.grid["controller"]]
+    return [spec.controller] if spec.controller is not None else ["ssp"]
 
 
 def run_campaign(
@@ -308,7 +359,10 @@ def _run_locked(spec: CampaignSpec, outp: Path, runs: list[RunSpec],
                             "swept": list(dict.fromkeys([*spec.grid,
                                                          *[r.name for r in spec.random]])),
                             "grid": list(spec.grid), "stop_time": spec.stop_time,
-                            "ss_start": spec.ss_start, "step": spec.step}
+                            "ss_start": spec.ss_start, "step": spec.step,
+                            "bound": spec.bound, "diverge": spec.diverge,
+                            "channels": spec.channels,
+                            "controller_column": "controller" in cols}
     _write_json(meta_path, meta)
     if not csv_path.exists() or not done:
         write_csv(csv_path, cols, [])
@@ -472,7 +526,7 @@ def _execute(client: Any, spec: CampaignSpec, todo: list[RunSpec],
 
     ckey = hashlib.sha256((spec.spec_hash + canonical(
         {k: t.components for k, t in systems.items()})).encode()).hexdigest()
-    settings = _settings(spec)
+    settings = run_settings(spec)
     t0 = time.perf_counter()
     plugin = CampaignPlugin(ckey, files, systems, settings)
     client.register_plugin(plugin, name=plugin.name)

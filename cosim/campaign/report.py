@@ -95,10 +95,20 @@ def _f(x: float) -> str:
     return f"{x:.4g}"
 
 
-def format_table(table: Sequence[Mapping[str, Any]]) -> str:
-    """The robustness table as Markdown."""
-    head = ("| controller | runs | bounded | unbounded | diverged | failed | RMS e_ss median "
-            "(rad) | RMS e_ss p95 (rad) | chattering median (N.m) | chattering p95 (N.m) |")
+def _unit_of(units: Sequence[str]) -> str:
+    """One label for the channels' units: the common unit, or each channel's joined by ", "
+    (``"-"`` where none is declared)."""
+    us = list(dict.fromkeys(u or "-" for u in units))
+    return ", ".join(us) if us else "-"
+
+
+def format_table(table: Sequence[Mapping[str, Any]], e_unit: str = "rad",
+                 u_unit: str = "N.m") -> str:
+    """The robustness table as Markdown (``e_unit``, ``u_unit``: the error's and the
+    control's units, from the model descriptions)."""
+    head = (f"| controller | runs | bounded | unbounded | diverged | failed | RMS e_ss median "
+            f"({e_unit}) | RMS e_ss p95 ({e_unit}) | chattering median ({u_unit}) | "
+            f"chattering p95 ({u_unit}) |")
     lines = [head, "|" + "---|" * 10]
     for t in table:
         lines.append(
@@ -144,7 +154,8 @@ def _safe_name(s: str) -> str:
 
 
 def _error_vs(plt: Any, out: Path, rows: Sequence[Mapping[str, Any]],
-              groups: Mapping[str, Sequence[Mapping[str, Any]]], names: Sequence[str]) -> str:
+              groups: Mapping[str, Sequence[Mapping[str, Any]]], names: Sequence[str],
+              e_unit: str = "rad") -> str:
     """One panel per varied parameter: rms_e_ss against it, a colour per group; diverged
     runs as crosses above the finite ones."""
     ncol = min(3, len(names))
@@ -165,7 +176,7 @@ def _error_vs(plt: Any, out: Path, rows: Sequence[Mapping[str, Any]],
         if fin:
             ax.set_yscale("log")
         ax.set_xlabel(v)
-        ax.set_ylabel("RMS e_ss (rad)")
+        ax.set_ylabel(f"RMS e_ss ({e_unit})")
         ax.grid(True, alpha=0.3)
     for ax in list(axes.flat)[len(names):]:
         ax.axis("off")
@@ -179,7 +190,7 @@ def _error_vs(plt: Any, out: Path, rows: Sequence[Mapping[str, Any]],
 
 
 def _heatmap(plt: Any, out: Path, rows: Sequence[Mapping[str, Any]], axes: Sequence[str],
-             group: str, index: int) -> str | None:
+             group: str, index: int, e_unit: str = "rad") -> str | None:
     """rms_e_ss over a two-axis grid (median over the draws at each point)."""
     xs = sorted({r[axes[0]] for r in rows})
     ys = sorted({r[axes[1]] for r in rows})
@@ -204,7 +215,7 @@ def _heatmap(plt: Any, out: Path, rows: Sequence[Mapping[str, Any]], axes: Seque
     ax.set_yticklabels([_f(float(y)) for y in ys])
     ax.set_xlabel(axes[0])
     ax.set_ylabel(axes[1])
-    ax.set_title(f"{group}: steady-state RMS error (rad)")
+    ax.set_title(f"{group}: steady-state RMS error ({e_unit})")
     fig.colorbar(im, ax=ax, label="log10 RMS e_ss")
     fig.tight_layout()
     name = f"fig_grid_{_safe_name(group)}_{index}.png"
@@ -228,11 +239,18 @@ def write_report(out_dir: str | os.PathLike) -> Path:
     for r in rows:
         groups.setdefault(group_of(r), []).append(r)
     figs: list[tuple[str, str]] = []
+    ch = meta.get("channels") or {}
+    # campaigns of earlier versions recorded no channels: those were the paper's arm
+    e_names = ch.get("error") or ["Controller.e[1]", "Controller.e[2]"]
+    u_names = ch.get("control") or ["Controller.u[1]", "Controller.u[2]"]
+    e_unit = _unit_of(ch["error_units"]) if "error_units" in ch else "rad"
+    u_unit = _unit_of(ch["control_units"]) if "control_units" in ch else "N.m"
 
     for key, ylabel, title, name, caption in (
-        ("rms_e_ss", "steady-state RMS error (rad)", "Steady-state RMS error (finite runs)",
-         "fig_rms_e_ss.png", "Steady-state RMS error per controller"),
-        ("chattering_ss", "chattering index (N.m)", "Chattering index (finite runs)",
+        ("rms_e_ss", f"steady-state RMS error ({e_unit})",
+         "Steady-state RMS error (finite runs)", "fig_rms_e_ss.png",
+         "Steady-state RMS error per controller"),
+        ("chattering_ss", f"chattering index ({u_unit})", "Chattering index (finite runs)",
          "fig_chattering.png", "Chattering per controller"),
     ):
         fig, ax = plt.subplots(figsize=(1.8 + 1.6 * len(groups), 4))
@@ -267,12 +285,12 @@ def write_report(out_dir: str | os.PathLike) -> Path:
     numeric = [v for v in swept if rows and all(
         isinstance(r.get(v), (int, float)) and not isinstance(r.get(v), bool) for r in rows)]
     if numeric:
-        name = _error_vs(plt, out, rows, groups, numeric)
+        name = _error_vs(plt, out, rows, groups, numeric, e_unit)
         figs.append((name, "Steady-state RMS error vs the varied parameters"))
     grid = [v for v in meta.get("grid", []) if v in numeric]
     if len(grid) == 2:
         for i, (g, rs) in enumerate(groups.items()):
-            name = _heatmap(plt, out, rs, grid, g, i)
+            name = _heatmap(plt, out, rs, grid, g, i, e_unit)
             if name:
                 figs.append((name, f"Steady-state RMS error over the grid ({g})"))
 
@@ -293,18 +311,20 @@ def write_report(out_dir: str | os.PathLike) -> Path:
                      + (f" ({rpm:.1f} runs/min)" if rpm else ""))
     lines += [
         "",
-        "Status: **bounded** = finite and max |e_i| over the last 75 % of the horizon below "
-        "0.5 rad; **unbounded** = finite but not bounded; **diverged** = non-finite or "
-        "|q_i| > 100 rad; **failed** = an FMU error or a crashed co-simulation process.",
+        f"Status: **bounded** = finite and max |e_i| over the last 75 % of the horizon below "
+        f"{meta.get('bound', 0.5):g} {e_unit}; **unbounded** = finite but not bounded; "
+        f"**diverged** = non-finite or a state beyond +-{meta.get('diverge', 100.0):g}; "
+        "**failed** = an FMU error or a crashed co-simulation process.",
         "",
         "## Robustness",
         "",
-        format_table(table),
+        format_table(table, e_unit, u_unit),
         "",
-        "RMS e_ss: RMS over both joints of the tracking error over the steady-state window; "
-        "chattering: RMS over both joints of the control high-passed at 10 Hz (DESIGN.md "
-        "section 3). Percentiles over the runs that did not fail, diverged runs counted as "
-        "+inf.",
+        f"RMS e_ss: RMS over the {len(e_names)} error channel(s) ({', '.join(e_names)}) of "
+        f"the tracking error over the steady-state window; chattering: RMS over the "
+        f"{len(u_names)} control channel(s) ({', '.join(u_names)}) of the control "
+        "high-passed at 10 Hz (DESIGN.md section 3). Units from the model descriptions. "
+        "Percentiles over the runs that did not fail, diverged runs counted as +inf.",
         "",
         "## Figures",
         "",

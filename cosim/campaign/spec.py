@@ -23,6 +23,8 @@ from typing import Any
 import numpy as np
 
 __all__ = [
+    "name_spec_file",
+    "read_spec_toml",
     "DEFAULT_FMU_DIR",
     "NONDETERMINISTIC_COLUMNS",
     "PAPER_FMUS",
@@ -35,6 +37,7 @@ __all__ = [
     "expand_runs",
     "is_fmu_name",
     "load_spec",
+    "metric_terms",
     "parse_spec",
 ]
 #: Row statuses (see the module docstring of :mod:`cosim.campaign`).
@@ -98,6 +101,11 @@ class CampaignSpec:
     spec_hash: str
     source: Path | None = None
     raw: dict[str, Any] = field(default_factory=dict)
+    #: SSP system: controller name -> FMU swapped into ``controller_component`` (the axis)
+    controllers: dict[str, Path] = field(default_factory=dict)
+    controller_component: str = "Controller"
+    #: names and units of the metrics' channels (from the model descriptions, set by prepare)
+    channels: dict[str, Any] = field(default_factory=dict)
 
     @property
     def varied(self) -> list[str]:
@@ -122,22 +130,41 @@ def canonical(obj: Any) -> str:
     return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=str)
 
 
-def load_spec(path: str | os.PathLike, fmu_dir: str | os.PathLike | None = None) -> CampaignSpec:
-    """Read a campaign spec TOML file (relative paths resolve against its folder, then the
-    current directory)."""
+def read_spec_toml(p: Path, error: type[Exception] = CampaignError) -> dict[str, Any]:
+    """The TOML table of the spec file ``p``; ``error`` (CampaignError or a room's own) names
+    the file and what is wrong: unreadable, invalid TOML, not UTF-8 (the byte and offset)."""
     try:
         import tomllib
     except ModuleNotFoundError:  # pragma: no cover - Python 3.10
         import tomli as tomllib
-    p = Path(path)
     try:
         with open(p, "rb") as f:
-            raw = tomllib.load(f)
+            return tomllib.load(f)
     except OSError as e:
-        raise CampaignError(f"spec {p}: {e.strerror or e}") from None
+        raise error(f"spec {p}: {e.strerror or e}") from None
     except tomllib.TOMLDecodeError as e:
-        raise CampaignError(f"spec {p}: invalid TOML: {e}") from None
-    return parse_spec(raw, base=p.resolve().parent, source=p, fmu_dir=fmu_dir)
+        raise error(f"spec {p}: invalid TOML: {e}") from None
+    except UnicodeDecodeError as e:
+        raise error(f"spec {p}: not UTF-8 text (byte 0x{e.object[e.start]:02x} at "
+                    f"offset {e.start}); a TOML file must be UTF-8") from None
+
+
+def load_spec(path: str | os.PathLike, fmu_dir: str | os.PathLike | None = None) -> CampaignSpec:
+    """Read a campaign spec TOML file (relative paths resolve against its folder, then the
+    current directory)."""
+    p = Path(path)
+    raw = read_spec_toml(p)
+    try:
+        return parse_spec(raw, base=p.resolve().parent, source=p, fmu_dir=fmu_dir)
+    except CampaignError as e:
+        raise CampaignError(name_spec_file(str(e), p)) from None
+
+
+def name_spec_file(message: str, path: str | os.PathLike) -> str:
+    """``"spec: ..."`` -> ``"spec FILE: ..."`` (errors found after reading name the file)."""
+    if message.startswith("spec: "):
+        return f"spec {path}: {message[6:]}"
+    return message
 
 
 def _resolve_path(value: str, base: Path | None) -> Path:
@@ -217,10 +244,58 @@ def _random_var(name: str, v: Any) -> RandomVar:
     return RandomVar(name, dist, a, b)
 
 
+def _controllers(raw: Mapping[str, Any], base: Path | None, paper: bool,
+                 grid: Mapping[str, list[Any]], fixed: Any) -> dict[str, Path]:
+    """The controller FMUs an SSP system swaps in: ``[controllers]`` (name -> FMU path) and
+    every ``.fmu`` path named by ``controller`` on the grid or fixed (named by its stem);
+    paths resolve against the spec's folder."""
+    table = _table(raw, "controllers")
+    if paper and table:
+        raise CampaignError("spec: [controllers] applies to an SSP system (the paper loop "
+                            "names its controllers by FMU name in fmu_dir: [grid] controller)")
+    out: dict[str, Path] = {}
+    for name, path in table.items():
+        if not isinstance(path, str) or not path.lower().endswith(".fmu"):
+            raise CampaignError(f"spec: [controllers] {name} = {path!r}: expected the path "
+                                "of an .fmu file (relative to the spec's folder)")
+        if not name or "." in name or ":" in name:
+            raise CampaignError(f"spec: [controllers] {name!r}: a controller name is "
+                                "non-empty, without '.' or ':'")
+        out[name] = _resolve_path(path, base)
+    if paper:
+        return out
+    values = list(grid.get("controller", [])) + ([fixed] if fixed is not None else [])
+    for v in values:
+        if not isinstance(v, str):
+            raise CampaignError(f"spec: controller {v!r}: expected a name of [controllers] "
+                                "or the path of an .fmu file")
+        if v in out:
+            continue
+        if not v.lower().endswith(".fmu"):
+            raise CampaignError(f"spec: controller {v!r}: not a name of [controllers] "
+                                f"({', '.join(out) or 'none given'}) nor an .fmu path")
+        name = Path(v).stem
+        p = _resolve_path(v, base)
+        if name in out and out[name] != p:
+            raise CampaignError(f"spec: controller {v!r}: the name {name!r} is already "
+                                f"{out[name]} (give both in [controllers] under two names)")
+        out[name] = p
+    for name, p in out.items():
+        if not p.is_file():
+            raise CampaignError(f"spec: controller {name}: FMU {p} not found")
+    return out
+
+
+def _controller_name(value: str, controllers: Mapping[str, Path]) -> str:
+    """The controller name of a ``controller`` value (a name, or an .fmu path's stem)."""
+    return value if value in controllers else Path(value).stem
+
+
 def parse_spec(raw: Mapping[str, Any], base: Path | None = None, source: Path | None = None,
                fmu_dir: str | os.PathLike | None = None) -> CampaignSpec:
     """Build a :class:`CampaignSpec` from the TOML document ``raw`` (a dict)."""
-    known = {"campaign", "system", "fixed", "grid", "random", "derived", "metrics"}
+    known = {"campaign", "system", "fixed", "grid", "random", "derived", "metrics",
+             "controllers"}
     unknown = set(raw) - known
     if unknown:
         raise CampaignError(f"spec: unknown table(s) {', '.join(sorted(unknown))} "
@@ -231,7 +306,7 @@ def parse_spec(raw: Mapping[str, Any], base: Path | None = None, source: Path | 
                        "timeout_s", "algorithm"}
     if bad:
         raise CampaignError(f"spec: [campaign] has unknown key(s) {', '.join(sorted(bad))}")
-    bad = set(sysd) - {"paper_loop", "controller", "fmu_dir", "ssp"}
+    bad = set(sysd) - {"paper_loop", "controller", "fmu_dir", "ssp", "controller_component"}
     if bad:
         raise CampaignError(f"spec: [system] has unknown key(s) {', '.join(sorted(bad))}")
     if "stop_time" not in camp:
@@ -291,16 +366,32 @@ def parse_spec(raw: Mapping[str, Any], base: Path | None = None, source: Path | 
             if k in names:
                 raise CampaignError(f"spec: {k!r} appears in both [{names[k]}] and [{where}]")
             names[k] = where
-    if "controller" in names:
-        if not paper:
-            raise CampaignError("spec: 'controller' can vary in the paper loop only")
-        if names["controller"] not in ("grid", "fixed"):
-            raise CampaignError("spec: 'controller' can be fixed or on the grid only")
+    if "controller" in names and names["controller"] not in ("grid", "fixed"):
+        raise CampaignError("spec: 'controller' can be fixed or on the grid only")
     controller = sysd.get("controller")
     if "controller" in fixed:
         controller = fixed.pop("controller")
     if paper and controller is None and "controller" not in grid:
         controller = "IT2AFSTC"
+    component = sysd.get("controller_component", "Controller")
+    if not isinstance(component, str) or not component or "." in component:
+        raise CampaignError(f"spec: [system] controller_component = {component!r}: the name "
+                            "of the SSP's controller component (a non-empty string without "
+                            "'.'; default 'Controller')")
+    if paper and "controller_component" in sysd:
+        raise CampaignError("spec: [system] controller_component applies to an SSP system "
+                            "only (the paper loop's is 'Controller')")
+    controllers = _controllers(raw, base, paper, grid, controller)
+    if controllers and not paper and "controller" in grid:
+        grid["controller"] = [_controller_name(str(c), controllers) for c in grid["controller"]]
+    elif controllers and not paper and controller is None:
+        if mode == "zip" and grid:
+            raise CampaignError("spec: with [grid] mode = 'zip', give the controller axis "
+                                "as [grid] controller = [names of [controllers]]")
+        grid = {"controller": list(controllers), **grid}
+        names["controller"] = "grid"
+    if not paper and controller is not None:
+        controller = _controller_name(str(controller), controllers)
 
     met = _table(raw, "metrics")
     bad = set(met) - {"error", "control", "state", "sampled", "bound", "diverge"}
@@ -320,6 +411,7 @@ def parse_spec(raw: Mapping[str, Any], base: Path | None = None, source: Path | 
     if len(mv["error"]) != len(mv["control"]) or not mv["error"]:
         raise CampaignError("spec: [metrics] error and control need the same, non-zero length")
     canon = {"campaign": camp, "system": {k: v for k, v in sysd.items() if k != "fmu_dir"},
+             "controllers": dict(raw.get("controllers", {})),
              "fixed": dict(raw.get("fixed", {})), "grid": dict(raw.get("grid", {})),
              "random": dict(raw.get("random", {})), "derived": derived, "metrics": met}
     spec = CampaignSpec(
@@ -333,7 +425,8 @@ def parse_spec(raw: Mapping[str, Any], base: Path | None = None, source: Path | 
         sampled=mv["sampled"], bound=_num("metrics.bound", met.get("bound", 0.5), True),
         diverge=_num("metrics.diverge", met.get("diverge", 100.0), True),
         spec_hash=hashlib.sha256(canonical(canon).encode()).hexdigest(),
-        source=source, raw=dict(raw),
+        source=source, raw=dict(raw), controllers=controllers,
+        controller_component=component,
     )
     _check_bounds(spec)
     return spec
@@ -380,6 +473,22 @@ _FUNCS: dict[str, Callable[..., float]] = {
     "sqrt": math.sqrt, "exp": math.exp, "log": math.log, "log10": math.log10, "sin": math.sin,
     "cos": math.cos, "tan": math.tan, "abs": abs, "min": min, "max": max,
 }
+#: How many arguments each function takes: (fewest, most; None: any number).
+_ARITY: dict[str, tuple[int, int | None]] = {
+    "sqrt": (1, 1), "exp": (1, 1), "log": (1, 2), "log10": (1, 1), "sin": (1, 1),
+    "cos": (1, 1), "tan": (1, 1), "abs": (1, 1), "min": (2, None), "max": (2, None),
+}
+_SIGNATURES = ("sqrt(x), exp(x), log(x[, base]), log10(x), sin(x), cos(x), tan(x), abs(x), "
+               "min(a, b, ...), max(a, b, ...)")
+#: Longest expression and deepest nesting of [derived] (a guard, far above any real use).
+MAX_EXPR_CHARS, MAX_EXPR_DEPTH = 1000, 50
+
+
+def _arity_error(name: str, n: int) -> str:
+    lo, hi = _ARITY[name]
+    want = f"{lo}" if lo == hi else (f"{lo} or more" if hi is None else f"{lo} to {hi}")
+    return (f"{name}() takes {want} argument{'s' if want != '1' else ''}, got {n} "
+            f"(the functions: {_SIGNATURES})")
 _CONSTS = {"pi": math.pi, "e": math.e}
 _BINOPS = {ast.Add: lambda a, b: a + b, ast.Sub: lambda a, b: a - b,
            ast.Mult: lambda a, b: a * b, ast.Div: lambda a, b: a / b,
@@ -389,15 +498,24 @@ _BINOPS = {ast.Add: lambda a, b: a + b, ast.Sub: lambda a, b: a - b,
 def _eval_expr(expr: str, names: Mapping[str, Any], label: str) -> float:
     """Evaluate an arithmetic expression over ``names`` (no attribute access, no calls but
     the math functions listed in ``_FUNCS``)."""
+    where = f"spec: derived {label}"
+    if len(expr) > MAX_EXPR_CHARS:
+        raise CampaignError(f"{where}: expression of {len(expr)} characters (at most "
+                            f"{MAX_EXPR_CHARS})")
     try:
         tree = ast.parse(expr, mode="eval")
     except SyntaxError as e:
-        raise CampaignError(f"spec: derived {label}: invalid expression {expr!r} ({e.msg})") \
-            from None
+        raise CampaignError(f"{where}: invalid expression {expr!r} ({e.msg})") from None
+    except (RecursionError, MemoryError):
+        raise CampaignError(f"{where}: expression nested too deeply (at most "
+                            f"{MAX_EXPR_DEPTH} levels)") from None
 
-    def ev(node: ast.AST) -> float:
+    def ev(node: ast.AST, depth: int = 0) -> float:
+        if depth > MAX_EXPR_DEPTH:
+            raise CampaignError(f"{where}: expression nested too deeply (at most "
+                                f"{MAX_EXPR_DEPTH} levels)")
         if isinstance(node, ast.Expression):
-            return ev(node.body)
+            return ev(node.body, depth + 1)
         if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)) \
                 and not isinstance(node.value, bool):
             return float(node.value)
@@ -412,19 +530,33 @@ def _eval_expr(expr: str, names: Mapping[str, Any], label: str) -> float:
             raise CampaignError(f"spec: derived {label}: unknown name {node.id!r} "
                                 "(use auxiliary names from [grid]/[random]/[fixed])")
         if isinstance(node, ast.BinOp) and type(node.op) in _BINOPS:
-            return _BINOPS[type(node.op)](ev(node.left), ev(node.right))
+            return _BINOPS[type(node.op)](ev(node.left, depth + 1), ev(node.right, depth + 1))
         if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
-            v = ev(node.operand)
+            v = ev(node.operand, depth + 1)
             return -v if isinstance(node.op, ast.USub) else v
         if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) \
-                and node.func.id in _FUNCS and not node.keywords:
-            return float(_FUNCS[node.func.id](*[ev(a) for a in node.args]))
-        raise CampaignError(f"spec: derived {label}: unsupported syntax in {expr!r}")
+                and node.func.id in _FUNCS:
+            name = node.func.id
+            if node.keywords:
+                raise CampaignError(f"{where}: {name}() takes no keyword arguments "
+                                    f"(the functions: {_SIGNATURES})")
+            lo, hi = _ARITY[name]
+            n = len(node.args)
+            if n < lo or (hi is not None and n > hi):
+                raise CampaignError(f"{where}: {_arity_error(name, n)}")
+            return float(_FUNCS[name](*[ev(a, depth + 1) for a in node.args]))
+        if isinstance(node, ast.Call):
+            raise CampaignError(f"{where}: unsupported syntax in {expr!r}: an unknown "
+                                f"function (the functions: {_SIGNATURES})")
+        raise CampaignError(f"{where}: unsupported syntax in {expr!r} (numbers, names, "
+                            "+ - * / % **, parentheses and the listed functions)")
 
     try:
         return float(ev(tree))
     except (ArithmeticError, ValueError) as e:
-        raise CampaignError(f"spec: derived {label}: {expr!r} fails ({e})") from None
+        raise CampaignError(f"{where}: {expr!r} fails ({e or type(e).__name__})") from None
+    except RecursionError:  # pragma: no cover - the depth guard comes first
+        raise CampaignError(f"{where}: expression nested too deeply") from None
 
 
 # ============================================================================================
@@ -434,6 +566,16 @@ def _eval_expr(expr: str, names: Mapping[str, Any], label: str) -> float:
 def is_fmu_name(name: str) -> bool:
     """Whether a varied name is ``"Component.variable"`` (not auxiliary, not ``controller``)."""
     return "." in name and name != "controller"
+
+
+def metric_terms(name: str) -> list[str]:
+    """The variables of a ``[metrics]`` entry: ``"Comp.var"``, or the difference of two,
+    ``"Reference.q_ref[1] - Arm.q[1]"`` (an error of the true output, not the measured one)."""
+    parts = [x.strip() for x in name.split(" - ")]
+    if len(parts) > 2 or not all(parts):
+        raise CampaignError(f"spec: [metrics] {name!r}: a variable 'Comp.var' or a "
+                            "difference 'A.x - B.y'")
+    return parts
 
 
 def expand_runs(spec: CampaignSpec) -> list[RunSpec]:
@@ -467,7 +609,8 @@ def expand_runs(spec: CampaignSpec) -> list[RunSpec]:
                                k)
                 values[k] = x
                 inputs[k] = x
-            key = str(values.get("controller", spec.controller)) if spec.paper_loop else "ssp"
+            key = str(values.get("controller", spec.controller)) if spec.paper_loop else \
+                str(values.get("controller", spec.controller or "ssp"))
             params = {k: v for k, v in values.items() if is_fmu_name(k)}
             runs.append(RunSpec(rid, key, inputs, params))
     return runs

@@ -21,16 +21,23 @@ import numpy as np
 from ..study.metrics import METRIC_KEYS
 from .spec import CampaignError, CampaignSpec, RunSpec
 
-__all__ = ["COMBINED", "flatten_row", "format_cell", "read_table", "table_columns",
-           "write_binary_table", "write_csv"]
+__all__ = ["COMBINED", "flatten_row", "format_cell", "has_controller", "read_table",
+           "table_columns", "write_binary_table", "write_csv"]
 
 #: Per-run metrics combined over the joints: RMS over joints (and time) or max over joints.
 COMBINED = {"rms_e": "rms", "rms_e_ss": "rms", "max_e_ss": "max", "chattering_ss": "rms"}
 
 
+def has_controller(spec: CampaignSpec) -> bool:
+    """Whether the table names a controller per row: the paper loop, a controller axis, or
+    an SSP system with a controller component (named by its FMU's modelName)."""
+    return spec.paper_loop or spec.controller is not None or "controller" in spec.grid or \
+        "ssp" in spec.channels.get("models", {})
+
+
 def table_columns(spec: CampaignSpec, n_joints: int) -> list[str]:
     """The table's columns: run id, the varied inputs, status, metrics per joint and combined."""
-    cols = ["run_id", "controller"] if spec.paper_loop else ["run_id", "system"]
+    cols = ["run_id", "controller"] if has_controller(spec) else ["run_id", "system"]
     cols += [v for v in spec.varied if v != "controller"]
     cols += ["status", "t_end", "steps"]
     for k in METRIC_KEYS:
@@ -55,10 +62,12 @@ def format_cell(v: Any) -> str:
 def flatten_row(run: RunSpec, row: Mapping[str, Any], spec: CampaignSpec) -> dict[str, Any]:
     """One table row from a run and the worker's row of scalars (metrics flattened per joint)."""
     out: dict[str, Any] = {"run_id": run.run_id}
-    if spec.paper_loop:
-        out["controller"] = run.system_key
+    if not has_controller(spec):
+        out["system"] = spec.ssp.stem if spec.ssp is not None else "system"
+    elif run.system_key == "ssp":  # the SSP's own controller: named by its modelName
+        out["controller"] = spec.channels.get("models", {}).get("ssp") or "ssp"
     else:
-        out["system"] = "ssp"
+        out["controller"] = run.system_key
     for k, v in run.inputs.items():
         if k != "controller":
             out[k] = v

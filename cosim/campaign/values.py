@@ -11,20 +11,19 @@ from __future__ import annotations
 import hashlib
 import math
 import re
-import shutil
-import subprocess
 import sys
-import tempfile
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from fmu_export.build import STANDARD_FMUS as _BUILD_TABLE
+from fmu_plant.declaration import PAPER_ARM
 
-from .spec import PAPER_FMUS, CampaignError, CampaignSpec, RunSpec, is_fmu_name
+from .spec import PAPER_FMUS, CampaignError, CampaignSpec, RunSpec, is_fmu_name, metric_terms
 
-__all__ = ["SYSTEM_PARAMS", "SystemTemplate", "resolve_system", "validate_names", "validate_runs"]
+__all__ = ["SYSTEM_PARAMS", "SystemTemplate", "channel_info", "resolve_system", "validate_names",
+           "validate_runs"]
 
 
 def _find_build_script() -> Path | None:
@@ -40,11 +39,12 @@ STANDARD_FMUS = tuple(_BUILD_TABLE)
 
 
 def _ensure_fmus(fmu_dir: Path, names: Iterable[str], build: bool = True) -> dict[str, Path]:
-    """Paths of ``names`` in ``fmu_dir``; with ``build``, the missing *standard* FMUs are
-    built (``build_fmus.py --only``, into a temporary folder) and moved in. An FMU already
-    in the folder is never rebuilt nor overwritten; a name that is not a standard FMU and is
-    missing is refused before anything is built; ``build=False`` (``--check``) writes
-    nothing."""
+    """Paths of ``names`` in ``fmu_dir``; with ``build``, the *standard* FMUs that are missing
+    or stale pythonfmu builds of this project are (re)built there as ``cosim paper`` does
+    (:func:`fmu_export.build.ensure_built`: one staleness rule, the build in a child process;
+    native FMUs and other FMUs under a standard name are never overwritten). A name that is
+    not a standard FMU and is missing is refused before anything is built; ``build=False``
+    (``--check``) writes nothing."""
     names = list(dict.fromkeys(names))
     paths = {n: fmu_dir / f"{n}.fmu" for n in names}
     missing = [n for n, p in paths.items() if not p.is_file()]
@@ -54,26 +54,33 @@ def _ensure_fmus(fmu_dir: Path, names: Iterable[str], build: bool = True) -> dic
         raise CampaignError(f"FMU(s) {', '.join(unknown)} not found in {fmu_dir} (have: "
                             f"{', '.join(have) or 'none'}; build_fmus.py builds "
                             f"{', '.join(STANDARD_FMUS)})")
-    script = _find_build_script()
-    if missing and build and script is not None:
-        print(f"cosim sweep: building {', '.join(missing)} into {fmu_dir} ({script.name})",
-              file=sys.stderr)
-        with tempfile.TemporaryDirectory(prefix="cosim-build-") as tmp:
-            r = subprocess.run([sys.executable, str(script), "--out", tmp, "--only", *missing],
-                               capture_output=True, text=True, cwd=str(script.parent))
-            if r.returncode != 0:
-                raise CampaignError(f"building the FMUs failed:\n{r.stderr[-2000:]}")
-            fmu_dir.mkdir(parents=True, exist_ok=True)
-            for n in missing:
-                built = Path(tmp) / f"{n}.fmu"
-                if built.is_file() and not paths[n].exists():
-                    shutil.move(str(built), str(paths[n]))
+    standard = [n for n in names if n in STANDARD_FMUS]
+    if build and standard and _find_build_script() is not None:
+        from fmu_export.build import ensure_built, outdated, recorded_source_hash
+        from fmu_export.native_cache import recorded_source_hash as native_record
+
+        # missing, or a pythonfmu build of this project from other sources (a native FMU or
+        # an FMU of someone else under a standard name is the user's: never overwritten)
+        todo = [n for n in outdated(fmu_dir, standard) if not paths[n].is_file() or (
+            recorded_source_hash(paths[n]) is not None and native_record(paths[n]) is None)]
+        if todo:
+            print(f"cosim sweep: building {', '.join(todo)} into {fmu_dir}", file=sys.stderr)
+            try:
+                ensure_built(fmu_dir, todo)
+            except RuntimeError as exc:
+                raise CampaignError(f"building the FMUs failed:\n{exc}") from None
         missing = [n for n, p in paths.items() if not p.is_file()]
     if missing:
         raise CampaignError(f"FMU(s) {', '.join(missing)} not found in {fmu_dir} "
                             "(build them with: python build_fmus.py --out "
                             f"{fmu_dir})")
     return paths
+
+
+def _paper_plant() -> dict[str, Any]:
+    """The paper's plant switches on the Arm (the TwoLinkArm FMU's own defaults are the
+    nominal arm): every paper-loop run sets them, a run's own value wins."""
+    return {f"Arm.{k}": v for k, v in PAPER_ARM.items()}
 
 
 @dataclass
@@ -92,7 +99,7 @@ def resolve_system(spec: CampaignSpec, keys: Iterable[str], build: bool = True
     """The campaign's systems (one per system key), the FMU files by hash and, per system
     key, the modelDescriptions by component (for validation)."""
     from ..engine.master import MasterError, extract_fmu, load_model_description
-    from ..engine.ssp import SSPError, read_system
+    from ..engine.ssp import SSPError, read_system, replace_component
     from ..study.paper_ssp import paper_connections
 
     keys = list(dict.fromkeys(keys))
@@ -123,20 +130,64 @@ def resolve_system(spec: CampaignSpec, keys: Iterable[str], build: bool = True
             for c, p in comps.items():
                 hashes[c], md[c] = add(p)
             systems[key] = SystemTemplate(f"PaperLoop-{key}", hashes, paper_connections(),
-                                           {}, 0.0)
+                                           _paper_plant(), 0.0)
             mds[key] = md
     else:
         try:
             sysm = read_system(spec.ssp)
         except (SSPError, OSError) as e:
             raise CampaignError(f"system {spec.ssp}: {e}") from None
-        hashes, md = {}, {}
-        for c, p in sysm.components.items():
-            hashes[c], md[c] = add(Path(p))
-        systems["ssp"] = SystemTemplate(sysm.name, hashes, list(sysm.connections),
-                                         dict(sysm.parameters), float(sysm.start_time or 0.0))
-        mds["ssp"] = md
+        for key in keys:
+            variant = sysm
+            if key != "ssp":  # a controller of the axis swapped into the controller component
+                try:
+                    variant, _ = replace_component(sysm, spec.controller_component,
+                                                   spec.controllers[key])
+                except SSPError as e:
+                    raise CampaignError(f"system {spec.ssp}, controller {key}: {e}"
+                                        + ("; name the SSP's controller component with "
+                                           "[system] controller_component" if
+                                           "has no component" in str(e) else "")) from None
+            hashes, md = {}, {}
+            for c, p in variant.components.items():
+                hashes[c], md[c] = add(Path(p))
+            systems[key] = SystemTemplate(variant.name, hashes, list(variant.connections),
+                                          dict(variant.parameters),
+                                          float(variant.start_time or 0.0))
+            mds[key] = md
     return systems, files, mds
+
+
+def _unit(v: Any) -> str:
+    """The unit of a model variable (its own, else its declared type's), "" when none."""
+    u = getattr(v, "unit", None)
+    if not u and getattr(v, "declaredType", None) is not None:
+        u = getattr(v.declaredType, "unit", None)
+    return str(u or "")
+
+
+def channel_info(spec: CampaignSpec, mds: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
+    """Names and units of the metrics' channels, from the model descriptions: ``error`` and
+    ``control`` (lists of ``"Comp.var"``), ``error_units``, ``control_units`` (per channel,
+    "" where the FMU declares none; a unit that differs between the systems of the controller
+    axis is given as ``"a|b"``) and the controller component's model name per system key."""
+    out: dict[str, Any] = {"error": list(spec.error_vars), "control": list(spec.control_vars)}
+    for kind, names in (("error", spec.error_vars), ("control", spec.control_vars)):
+        units = []
+        for name in names:
+            comp, _, vname = metric_terms(name)[0].partition(".")
+            found = []
+            for md in mds.values():
+                v = {x.name: x for x in md[comp].modelVariables}.get(vname) if comp in md \
+                    else None
+                if v is not None:
+                    found.append(_unit(v))
+            units.append("|".join(dict.fromkeys(found)))
+        out[f"{kind}_units"] = units
+    comp = "Controller" if spec.paper_loop else spec.controller_component
+    out["models"] = {k: str(getattr(md[comp], "modelName", "") or "") for k, md in mds.items()
+                     if comp in md}
+    return out
 
 
 def _bound(v: Any, attr: str) -> float | None:
@@ -171,7 +222,7 @@ MAX_SUBSTEPS = 100_000
 
 
 def _value_ok(v: Any, value: Any, label: str, step: float | None = None) -> str | None:
-    t = v.type
+    t = {"Float64": "Real", "Int32": "Integer"}.get(v.type, v.type)  # FMI 3.0 names
     base = re.sub(r"\[[^\]]*\]$", "", v.name)
     if t == "String":
         allowed = _CHOICES.get(base)
@@ -231,10 +282,12 @@ def validate_names(spec: CampaignSpec, mds: Mapping[str, Mapping[str, Any]]) -> 
             if not _settable(v):
                 raise CampaignError(f"parameter {name!r}: cannot be set (causality "
                                     f"{v.causality}, variability {v.variability})")
-        for var in [*spec.error_vars, *spec.control_vars, *spec.state_vars]:
-            comp, _, vname = var.partition(".")
-            if comp not in varmap or vname not in varmap[comp]:
-                raise CampaignError(f"metrics variable {var!r} does not exist in system {key}")
+        for entry in [*spec.error_vars, *spec.control_vars, *spec.state_vars]:
+            for var in metric_terms(entry):
+                comp, _, vname = var.partition(".")
+                if comp not in varmap or vname not in varmap[comp]:
+                    raise CampaignError(f"metrics variable {var!r} does not exist in system "
+                                        f"{key}")
         for comp in spec.sampled:
             if comp not in varmap:
                 raise CampaignError(f"metrics.sampled: unknown component {comp!r}")

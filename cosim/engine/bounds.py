@@ -8,8 +8,9 @@ range; the master turns it into a ``MasterError`` (CLI exit 2), the campaign int
 * start and stop time: finite, stop after start, a whole number of steps apart (to 1e-9
   relative), at most ``MAX_STEPS`` steps;
 * the record: at most ``MAX_RECORD_BYTES`` (use a decimation or fewer variables);
-* parameter values: Reals finite, Integers (and Enumerations) within 32 bits, both within the
-  variable's declared ``min``/``max``; Booleans true/false/1/0/yes/no/on/off.
+* parameter values: Reals (FMI 3.0 Float64/Float32) finite, Integers (and Enumerations)
+  within 32 bits (FMI 3.0 IntN/UIntN: within their type), both within the variable's declared
+  ``min``/``max``; Booleans true/false/1/0/yes/no/on/off.
 """
 
 from __future__ import annotations
@@ -25,6 +26,13 @@ MAX_STEP = 1e6
 MAX_STEPS = 100_000_000
 MAX_RECORD_BYTES = 2 * 1024**3
 INT32 = (-(2**31), 2**31 - 1)
+
+
+#: FMI 3.0 types checked as the FMI 2.0 type of the same kind
+_FMI3_AS = {"Float64": "Real", "Float32": "Real", **{f"{u}Int{b}": "Integer"
+                                                    for u in ("", "U") for b in (8, 16, 32, 64)}}
+_INT_RANGE = {**{f"Int{b}": (-(2**(b - 1)), 2**(b - 1) - 1) for b in (8, 16, 32, 64)},
+              **{f"UInt{b}": (0, 2**b - 1) for b in (8, 16, 32, 64)}}
 
 
 def _finite(value: Any, field: str) -> float:
@@ -111,7 +119,7 @@ def _in_declared_range(v: Any, x: float, field: str, value: Any) -> None:
 def check_value(v: Any, value: Any, field: str) -> Any:
     """``value`` converted to the type of the FMI variable ``v`` and checked (see the module
     docstring); raises ValueError naming ``field``."""
-    t = v.type
+    t = _FMI3_AS.get(v.type, v.type)
     if t == "Real":
         if isinstance(value, bool):
             raise ValueError(f"{field} = {value!r}: not a Real value")
@@ -130,9 +138,11 @@ def check_value(v: Any, value: Any, field: str) -> Any:
             raise ValueError(f"{field} = {value!r}: not an {t} value")
         if isinstance(value, str) and "e" not in value.lower() and "." not in value:
             k = int(value.strip())  # exact for long decimal strings
-        if not INT32[0] <= k <= INT32[1]:
-            raise ValueError(f"{field} = {value!r}: out of the 32-bit range "
-                             f"[{INT32[0]}, {INT32[1]}]")
+        lo, hi = _INT_RANGE.get(v.type, INT32)
+        if not lo <= k <= hi:
+            raise ValueError(f"{field} = {value!r}: out of the {v.type} range [{lo}, {hi}]"
+                             if v.type in _INT_RANGE else
+                             f"{field} = {value!r}: out of the 32-bit range [{lo}, {hi}]")
         _in_declared_range(v, float(k), field, value)
         return k
     if t == "Boolean":

@@ -9,13 +9,12 @@ is given, which re-raises with the traceback.
               [--algorithm gauss-seidel|jacobi] [--order A,B,C] [--multiple Comp=m ...]
               [--record Comp.var ...] [--decimate N] [--allow-loops] [--timeout S] --out DIR
     cosim validate FMU...
-    cosim plot RESULT.csv [VARS...] [--out FILE.png]
+    cosim plot RESULT.csv [VARS...] [--overlay [OUTPUT ...]] [--out FILE.png]
 """
 
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -100,20 +99,16 @@ def cmd_run(args: argparse.Namespace) -> int:
     recorded so far, written and marked partial (exit 1; 130 when interrupted).
     """
     import math
-    import signal
 
     from .bounds import check_positive_int
+    from .interrupt import sigterm_as_interrupt
     from .isolate import DEFAULT_TIMEOUT, run_isolated
     from .master import MasterError
     from .results import prepare_output, write_run
     from .safe_archive import ArchiveError, UnsafeXMLError
     from .ssp import SSPError, read_system
 
-    def on_term(signum: int, frame: Any) -> None:
-        raise KeyboardInterrupt
-
-    previous = signal.signal(signal.SIGTERM, on_term)
-    try:
+    with sigterm_as_interrupt():
         try:
             timeout = DEFAULT_TIMEOUT if args.timeout is None else float(args.timeout)
             if not (math.isfinite(timeout) and 0 < timeout <= 7 * 86400):
@@ -145,8 +140,6 @@ def cmd_run(args: argparse.Namespace) -> int:
         except KeyboardInterrupt:  # a second signal while writing: the renames keep it whole
             paths = write_run(res, args.out, args.name,
                               extra={"system": str(args.system), "params": params})
-    finally:
-        signal.signal(signal.SIGTERM, previous)
     if not res.ok:
         lines = (res.error or res.status).splitlines()
         print(f"cosim run: error: {lines[0]}", file=sys.stderr)
@@ -195,6 +188,9 @@ def add_plot_parser(subparsers: Any) -> argparse.ArgumentParser:
     p = subparsers.add_parser("plot", help="plot variables of a result CSV/npz to PNG")
     p.add_argument("result", help="result.csv or result.npz")
     p.add_argument("variables", nargs="*", help="variables (default: all, at most 12)")
+    p.add_argument("--overlay", nargs="*", default=None, metavar="OUTPUT",
+                   help="each output (default: every one with a reference) over its "
+                        "reference, Comp.NAME[i] with X.NAME_ref[i], and the error beside it")
     p.add_argument("--out", default=None, help="PNG file (default: next to the result)")
     _add_debug(p)
     p.set_defaults(func=cmd_plot)
@@ -202,42 +198,33 @@ def add_plot_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    """Handler of ``cosim plot``: one panel per variable, shared time axis."""
+    """Handler of ``cosim plot``: one panel per variable, shared time axis; with
+    ``--overlay`` one row per output over its reference, the error beside it
+    (:mod:`cosim.engine.plot`)."""
     try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
+        from .plot import MAX_PANELS, overlay_figure, panels_figure, reference_pairs, save_png
         from .results import read_result
 
         data = read_result(args.result)
         names = [n for n in data.dtype.names if n != "time"]
-        wanted = args.variables or names[:12]
+        overlay = args.overlay is not None
+        wanted = (args.overlay or args.variables) if overlay else args.variables
         missing = [v for v in wanted if v not in names]
         if missing:
             raise ValueError(f"{args.result}: no variable {missing[0]!r} "
                              f"(have: {', '.join(names[:8])}{', ...' if len(names) > 8 else ''})")
         out = Path(args.out) if args.out else Path(args.result).with_suffix(".png")
-        fig, axes = plt.subplots(len(wanted), 1, sharex=True, squeeze=False,
-                                 figsize=(8, 1.8 * len(wanted) + 0.6))
-        for ax, v in zip(axes[:, 0], wanted):
-            ax.plot(data["time"], data[v], lw=0.8)
-            ax.set_ylabel(v, fontsize=8)
-            ax.grid(True, lw=0.3)
-        axes[-1, 0].set_xlabel("time [s]")
-        fig.tight_layout()
         if out.is_dir():
             raise ValueError(f"--out {out}: is a folder, expected a .png file name")
-        out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp.png")
-        try:  # a whole figure or none: written under a temporary name, then renamed
-            fig.savefig(tmp, dpi=120)
-            os.replace(tmp, out)
-        finally:
-            plt.close(fig)
-            if tmp.exists():
-                tmp.unlink()
+        if overlay:
+            pairs = reference_pairs(names, wanted)[:MAX_PANELS]
+            if not pairs:
+                raise ValueError(f"{args.result}: --overlay found no output with a recorded "
+                                 "reference (an output NAME pairs with a column X.NAME_ref)")
+            fig = overlay_figure(data, pairs)
+        else:
+            fig = panels_figure(data, wanted or names[:MAX_PANELS])
+        save_png(fig, out)
     except (OSError, ValueError, KeyError) as e:
         return _fail(args, e, 2)
     print(out)

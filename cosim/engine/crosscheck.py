@@ -33,8 +33,9 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["HOSTS", "HostResult", "add_crosscheck_parser", "cmd_crosscheck", "crosscheck",
-           "format_table", "host_available", "real_outputs", "UNSUPPORTED"]
+__all__ = ["HOSTS", "HOST_FMI", "HostResult", "add_crosscheck_parser", "cmd_crosscheck",
+           "crosscheck", "fmi_versions", "format_table", "host_available", "real_outputs",
+           "UNSUPPORTED"]
 
 #: host -> (Python module it needs, algorithm it uses).
 HOSTS: dict[str, tuple[str | None, str]] = {
@@ -82,7 +83,7 @@ def real_outputs(system) -> list[str]:
     for name, fmu in system.components.items():
         md = load_model_description(extract_fmu(fmu), name)
         out.extend(f"{name}.{v.name}" for v in md.modelVariables
-                   if v.causality == "output" and v.type == "Real")
+                   if v.causality == "output" and v.type in ("Real", "Float64"))
     return out
 
 
@@ -233,7 +234,8 @@ def _container_fmu(ssp: Path, variables: Sequence[str], step: float, work: Path
         mv = mvars[comp][var]
         start = (("true" if value else "false") if mv.type == "Boolean"
                  else str(value) if mv.type == "String" else repr(value))
-        cv = ModelVariable(name="p_" + flat(key), type=mv.type, causality="parameter",
+        ptype = {"Float64": "Real", "Int32": "Integer"}.get(mv.type, mv.type)  # FMI 2.0 names
+        cv = ModelVariable(name="p_" + flat(key), type=ptype, causality="parameter",
                            variability=mv.variability, initial="exact")
         cv.start = start
         md.modelVariables.append(cv)
@@ -276,6 +278,33 @@ _RUNNERS = {"libcosim": _run_libcosim, "ecos": _run_ecos, "fmpy-container": _run
 
 #: Hosts known but not driven by this check (listed in the table with the reason).
 UNSUPPORTED: dict[str, str] = {}
+
+#: host -> the FMI versions it loads (measured here; a system with another version lists the
+#: host as "not supported" with the reason instead of running it)
+HOST_FMI: dict[str, tuple[str, ...]] = {"libcosim": ("1.0", "2.0"), "ecos": ("2.0", "3.0"),
+                                        "fmpy-container": ("2.0", "3.0")}
+_NO_FMI3 = {"libcosim": "libcosim loads FMI 1.0 and 2.0 only (libcosimpy 0.0.6: the execution "
+                        "of a system with an FMI 3.0 component cannot be created)"}
+
+
+def fmi_versions(system) -> dict[str, str]:
+    """Component -> ``fmiVersion`` of its FMU (``"2.0"``, ``"3.0"``)."""
+    from .master import extract_fmu, load_model_description
+
+    return {n: str(load_model_description(extract_fmu(f), n).fmiVersion)
+            for n, f in system.components.items()}
+
+
+def _unsupported(host: str, versions: dict[str, str]) -> str | None:
+    """Why ``host`` cannot run a system of these FMI versions (None: it can)."""
+    loads = HOST_FMI.get(host)
+    if loads is None:
+        return None
+    bad = sorted({v for v in versions.values() if v[:1] not in {x[:1] for x in loads}})
+    if not bad:
+        return None
+    comps = ", ".join(n for n, v in versions.items() if v in bad)
+    return _NO_FMI3.get(host, f"{host} loads FMI {', '.join(loads)}") + f" ({comps})"
 
 
 def _child_main(argv: Sequence[str]) -> int:
@@ -349,6 +378,7 @@ def crosscheck(ssp: str | Path, stop_time: float | None = None, step: float | No
         if hname not in HOSTS:
             raise ValueError(f"host {hname!r}: known hosts are {', '.join(HOSTS)}")
     variables = real_outputs(system)
+    versions = fmi_versions(system)
     own: dict[str, tuple[dict[str, np.ndarray], float]] = {}
     rows = []
     for alg in ("gauss-seidel", "jacobi"):
@@ -357,9 +387,9 @@ def crosscheck(ssp: str | Path, stop_time: float | None = None, step: float | No
         rows.append(HostResult("cosim", alg, max_abs={v: 0.0 for v in variables}, wall_s=wall))
     for hname in hosts or list(HOSTS):
         alg = HOSTS[hname][1]
-        if hname in UNSUPPORTED:
-            rows.append(HostResult(hname, alg, status="not supported",
-                                   error=UNSUPPORTED[hname]))
+        why = UNSUPPORTED.get(hname) or _unsupported(hname, versions)
+        if why:
+            rows.append(HostResult(hname, alg, status="not supported", error=why))
             continue
         if not host_available(hname):
             rows.append(HostResult(hname, alg, status="not installed"))

@@ -30,7 +30,8 @@ def check_fmu_names(unzipdir: str | os.PathLike, md: Any, label: str = "FMU") ->
     """Check every name of an extracted FMU that reaches a loader; return the binary's path.
 
     ``modelIdentifier`` (co-simulation) must be a C identifier (FMI 2.0, section 2.2.1) and
-    the shared library it names must lie inside ``unzipdir``; a pythonfmu FMU's
+    the shared library it names (FMI 2.0 ``binaries/linux64``, FMI 3.0 the platform tuple
+    ``binaries/x86_64-linux``) must lie inside ``unzipdir``; a pythonfmu FMU's
     ``resources/slavemodule.txt`` must hold a plain module name whose script is in
     ``resources``.
 
@@ -39,15 +40,17 @@ def check_fmu_names(unzipdir: str | os.PathLike, md: Any, label: str = "FMU") ->
     ArchiveError
         Naming ``label``, the field and the value.
     """
-    from fmpy import platform, sharedLibraryExtension
+    from fmpy import platform, platform_tuple, sharedLibraryExtension
 
     root = Path(unzipdir)
+    folder = platform_tuple if str(getattr(md, "fmiVersion", "2.0")).startswith("3.") \
+        else platform
     cs = getattr(md, "coSimulation", None)
     if cs is None:
         raise ArchiveError(f"{label}: no co-simulation interface")
     ident = check_plain_name(cs.modelIdentifier, f"{label}: modelIdentifier",
                              c_identifier=True)
-    lib = resolve_inside(root, f"binaries/{platform}/{ident}{sharedLibraryExtension}",
+    lib = resolve_inside(root, f"binaries/{folder}/{ident}{sharedLibraryExtension}",
                          f"{label}: binary")
     slave = root / "resources" / "slavemodule.txt"
     if slave.is_file():

@@ -1,11 +1,12 @@
-"""Crash isolation: co-simulations in a child process that streams what it records.
+"""Crash isolation: co-simulations in a child process whose record the parent shares.
 
 An FMU runs in its host's process; one that aborts, segfaults, calls ``exit`` or hangs takes
-that process with it. The master therefore runs in a child process (``python -c ...``) and
-sends every block of recorded rows to the parent as soon as it has it; the parent keeps them,
-so a crash, a hang (the parent kills the child at the deadline) or an interruption loses at
-most the block in progress, and the parent names the component and the period that were
-running (the child writes ``[k, component]`` to a shared page every period).
+that process with it. The master therefore runs in a child process (``python -c ...``) that
+records into a file the parent maps (:func:`shared_record`: the master's record arrays live
+there, written in place at every step at no extra cost), and writes ``[k, component]`` to a
+shared page at every period (:class:`Progress`). After a crash, a hang (the parent kills the
+child at the deadline) or an interruption the parent reads every row up to the last completed
+communication step and names the component and the period that were running.
 
 Framing: pickles preceded by an 8-byte little-endian length on the child's stdin/stdout (an
 FMU's prints go to the child's stderr, kept in a log file whose tail the parent reports).
@@ -14,7 +15,7 @@ timed-out child raises :class:`ChildDied`. Children die with their parent (Linux
 ``PR_SET_PDEATHSIG``, else a watchdog thread polling the parent's pid) and ignore SIGINT (a
 Ctrl-C in the terminal reaches the whole process group: the parent decides and kills the
 child, so no FMU call is interrupted half-way). The campaign's child
-(:mod:`cosim.campaign.child`) uses the same :class:`Child`.
+(:mod:`cosim.campaign.child`) uses the same :class:`Child` and :class:`Progress`.
 """
 
 from __future__ import annotations
@@ -40,7 +41,8 @@ from typing import Any
 import numpy as np
 
 __all__ = ["THREAD_ENV", "Child", "ChildDied", "send_msg", "signal_name", "die_with_parent",
-           "run_isolated", "run_child_main", "DEFAULT_TIMEOUT"]
+           "run_isolated", "run_child_main", "DEFAULT_TIMEOUT", "Progress", "map_progress",
+           "shared_record", "read_shared_rows", "rows_done", "RunChild"]
 
 #: One BLAS/OpenMP thread per co-simulation process.
 THREAD_ENV = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
@@ -123,6 +125,11 @@ class Child:
         Its working folder (the stderr log file is created there).
     entry : str
         The function the child runs (it reads requests on stdin, answers on stdout).
+
+    Attributes
+    ----------
+    progress : Progress
+        A progress page in the child's temporary folder, for requests that name it.
     """
 
     def __init__(self, workdir: str, entry: str = "cosim.campaign.child:child_main"):
@@ -133,6 +140,7 @@ class Child:
         # the child's temporary files (extracted FMUs) live in a folder the parent removes,
         # so a child killed at a timeout or an interruption leaves nothing behind
         self.tmpdir = tempfile.mkdtemp(prefix="cosim-child-tmp-", dir=workdir)
+        self.progress = Progress(Path(self.tmpdir) / "progress")
         env = dict(os.environ)
         env["TMPDIR"] = self.tmpdir
         env.update(THREAD_ENV)
@@ -232,6 +240,98 @@ def signal_name(code: int | None) -> str:
     return f"exit code {code}"
 
 
+# --------------------------------------------------------------- shared progress and record
+
+class Progress:
+    """The page a child writes ``[k, unit]`` to at every period (the parent's side).
+
+    ``k`` is the period being computed (every earlier period is complete) and ``unit`` the
+    1-based index in the master's order of the component being called (0: none yet). The
+    page is a 16-byte file the parent creates and reads after the child ended.
+    """
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(path)
+        self.reset()
+
+    def reset(self) -> None:
+        """Zero the page (before a run)."""
+        self.path.write_bytes(b"\0" * 16)
+
+    def read(self) -> tuple[int, int]:
+        """``(k, unit)`` as the child last wrote them (``(0, 0)`` when unreadable)."""
+        try:
+            k, unit = struct.unpack("<qq", self.path.read_bytes()[:16])
+        except (OSError, struct.error):
+            return 0, 0
+        return max(0, int(k)), max(0, int(unit))
+
+
+def map_progress(path: str | os.PathLike) -> Any:
+    """In a child: the ``ctypes`` array of two int64 over the parent's progress page, as
+    :meth:`cosim.engine.master.Master.run` takes it (``progress=``)."""
+    fd = os.open(str(path), os.O_RDWR)
+    try:
+        mm = mmap.mmap(fd, 16)
+    finally:
+        os.close(fd)
+    return (ctypes.c_int64 * 2).from_buffer(mm)
+
+
+_KINDS = (("Real", np.float64), ("Integer", np.int32), ("Boolean", np.int32))
+
+
+def shared_record(path: str | os.PathLike, announce: Callable[[dict[str, Any]], None]):
+    """In a child: a ``record_buffers`` for :meth:`~cosim.engine.master.Master.run` that maps
+    the record arrays into the file ``path``, so the parent reads every row the child wrote
+    even after the child died. ``announce`` gets the layout message (sent to the parent)."""
+
+    def buffers(rows: int, columns: Mapping[str, int],
+                layout: Sequence[tuple[str, str, int]]) -> tuple[np.ndarray, ...]:
+        offsets, off = {}, 0
+        for kind, dt in _KINDS:
+            offsets[kind] = off
+            off += rows * int(columns.get(kind, 0)) * np.dtype(dt).itemsize
+        with open(path, "w+b") as f:
+            f.truncate(max(off, 1))
+            mm = mmap.mmap(f.fileno(), max(off, 1))
+        arrays = []
+        for kind, dt in _KINDS:
+            n = int(columns.get(kind, 0))
+            arrays.append(np.ndarray((rows, n), dtype=dt, buffer=mm, offset=offsets[kind])
+                          if n else np.zeros((rows, 0), dtype=dt))
+        announce({"type": "layout", "rows": int(rows), "columns": dict(columns),
+                  "offsets": offsets, "layout": [tuple(x) for x in layout]})
+        return tuple(arrays)
+
+    return buffers
+
+
+def read_shared_rows(path: str | os.PathLike, layout: Mapping[str, Any], n: int, t0: float,
+                     h: float, decimate: int) -> np.ndarray:
+    """The first ``n`` rows of a shared record (:func:`shared_record`) as the structured
+    array :meth:`~cosim.engine.master.Master.run` returns (``time`` first)."""
+    rows = int(layout["rows"])
+    n = max(0, min(int(n), rows))
+    cols = layout["columns"]
+    arrays = {}
+    for kind, dt in _KINDS:
+        m = int(cols.get(kind, 0))
+        if m and n:
+            arrays[kind] = np.memmap(path, dtype=dt, mode="r", offset=int(
+                layout["offsets"][kind]), shape=(rows, m))[:n]
+    dtype = [("time", np.float64)] + [
+        (key, {"Real": np.float64, "Integer": np.int32}.get(kind, np.bool_))
+        for key, kind, _ in layout["layout"]]
+    out = np.empty(n, dtype=dtype)
+    out["time"] = t0 + np.arange(n, dtype=np.float64) * decimate * h
+    if n:
+        for key, kind, j in layout["layout"]:
+            col = arrays[kind][:, j]
+            out[key] = col != 0 if kind == "Boolean" else col
+    return out
+
+
 # -------------------------------------------------------------------------------- cosim run
 
 def run_isolated(
@@ -243,83 +343,154 @@ def run_isolated(
 ) -> Any:
     """Run ``Master(system, **master_args).run(**run_args)`` in a child process.
 
+    ``system`` is resolved against the caller's working folder (the child runs elsewhere).
     ``on_start`` is called with the child's start message (``order``, ``timing``: the lines
     of :meth:`~cosim.engine.master.Master.timing_report`, ...) before the first step.
 
     Returns
     -------
     RunResult
-        As :meth:`cosim.engine.master.Master.run`, with every row the child streamed before
-        it ended. ``status`` is ``"failed"`` also for a crash (``failure["status"]`` the
-        signal or exit code), ``"timeout"`` when the run passed ``timeout`` seconds (the
-        child is killed), ``"interrupted"`` on Ctrl-C / SIGTERM (the child is killed);
-        ``failure`` names the component and the time that were running.
+        As :meth:`cosim.engine.master.Master.run`. The child records into a file the parent
+        maps (:func:`shared_record`), so after a crash, a kill or a timeout the result holds
+        every row up to the last completed communication step. ``status`` is ``"failed"``
+        also for a crash (``failure["status"]`` the signal or exit code), ``"timeout"`` when
+        the run passed ``timeout`` seconds (the child is killed), ``"interrupted"`` on
+        Ctrl-C / SIGTERM (the child is killed); ``failure`` names the component and the time
+        that were running.
 
     Raises
     ------
     MasterError
         The run could not start (raised in the child, re-raised here with its message).
     """
+    runner = RunChild()
+    try:
+        return runner.run(system, master_args, run_args, timeout, on_start)
+    finally:
+        runner.close()
+
+
+class RunChild:
+    """A ``cosim run`` child kept for several runs (``cosim paper``'s runs: the child's
+    imports and loaded modules are paid once). A run that crashed, timed out, was
+    interrupted or failed (an FMU may have returned fmi2Fatal) retires the child; the next
+    run starts a fresh one. :meth:`run` is :func:`run_isolated`'s run; :meth:`close` ends
+    the child and removes its folder."""
+
+    def __init__(self) -> None:
+        self.work = tempfile.mkdtemp(prefix="cosim-run-")
+        self.progress = Progress(Path(self.work) / "progress")
+        self.record_path = Path(self.work) / "record"
+        self.child: Child | None = None
+
+    def run(self, system: str | os.PathLike, master_args: Mapping[str, Any],
+            run_args: Mapping[str, Any], timeout: float | None = DEFAULT_TIMEOUT,
+            on_start: Callable[[dict[str, Any]], None] | None = None) -> Any:
+        """One run, as :func:`run_isolated`."""
+        from .master import MasterError
+
+        if self.child is None or self.child.proc.poll() is not None:
+            self._retire()
+            self.child = Child(self.work, "cosim.engine.isolate:run_child_main")
+        child = self.child
+        self.progress.reset()
+        try:
+            child.err.truncate(0)
+        except OSError:
+            pass
+        try:
+            res = _run_in(child, self.progress, self.record_path, system, master_args,
+                          run_args, timeout, on_start)
+        except MasterError:
+            raise
+        except BaseException:
+            self._retire()
+            raise
+        if not res.ok and res.status != "stopped":
+            self._retire()
+        return res
+
+    def _retire(self) -> None:
+        if self.child is not None:
+            self.child.kill()
+            self.child.close()
+            self.child = None
+
+    def close(self) -> None:
+        """Kill the child (if any) and remove the run folder."""
+        try:
+            self._retire()
+        finally:
+            shutil.rmtree(self.work, ignore_errors=True)
+
+
+def _run_in(child: Child, progress: Progress, record_path: Path, system: str | os.PathLike,
+            master_args: Mapping[str, Any], run_args: Mapping[str, Any],
+            timeout: float | None, on_start: Callable[[dict[str, Any]], None] | None) -> Any:
     from .master import MasterError, RunResult
 
-    work = tempfile.mkdtemp(prefix="cosim-run-")
-    progress_path = Path(work) / "progress"
-    progress_path.write_bytes(b"\0" * 16)
-    child = Child(work, "cosim.engine.isolate:run_child_main")
-    blocks: list[np.ndarray] = []
-    start: dict[str, Any] = {}
+    state: dict[str, Any] = {"start": {}, "layout": None, "rows": 0}
     deadline = None if timeout is None else time.monotonic() + float(timeout)
+    decimate = int(run_args.get("decimate") or 1)
+
+    def partial(status: str, what: str, tail: str, signal_text: str | None = None) -> Any:
+        return _partial(RunResult, state, progress, record_path, decimate, status, what, tail,
+                        signal_text)
+
     try:
-        child.send({"system": str(system), "master": dict(master_args), "run": dict(run_args),
-                    "progress": str(progress_path)})
+        child.send({"system": os.path.abspath(os.fspath(system)), "master": dict(master_args),
+                    "run": dict(run_args), "progress": str(progress.path),
+                    "record": str(record_path)})
         while True:
             try:
                 msg = child.recv(deadline)
             except KeyboardInterrupt:
                 child.kill()
-                return _partial(RunResult, blocks, start, progress_path, "interrupted",
-                                "interrupted (Ctrl-C or SIGTERM)", child.tail())
+                return partial("interrupted", "interrupted (Ctrl-C or SIGTERM)", child.tail())
             kind = msg.get("type")
             if kind == "start":
-                start = msg
+                state["start"] = msg
                 if on_start is not None:
                     on_start(msg)
+            elif kind == "layout":
+                state["layout"] = msg
             elif kind == "rows":
-                blocks.append(msg["data"])
+                state["rows"] = int(msg["n"])
             elif kind == "error":
                 raise MasterError(msg["message"])
             elif kind == "done":
                 res = msg["result"]
-                res.data = _concat(blocks, res.data)
+                if state["layout"] is not None:
+                    res.data = _rows(state, record_path, msg["rows"], decimate)
                 return res
     except ChildDied as e:
         if e.timeout:
-            return _partial(RunResult, blocks, start, progress_path, "timeout",
-                            f"the run exceeded its time limit of {timeout:g} s and was killed",
-                            e.tail)
-        return _partial(RunResult, blocks, start, progress_path, "failed",
-                        f"the FMU crashed the co-simulation process ({signal_name(e.code)})",
-                        e.tail, signal_name(e.code))
-    finally:
-        child.kill()
-        child.close()
-        shutil.rmtree(work, ignore_errors=True)
+            return partial("timeout",
+                           f"the run exceeded its time limit of {timeout:g} s and was killed",
+                           e.tail)
+        return partial("failed",
+                       f"the FMU crashed the co-simulation process ({signal_name(e.code)})",
+                       e.tail, signal_name(e.code))
 
 
-def _concat(blocks: Sequence[np.ndarray], empty: np.ndarray) -> np.ndarray:
-    if not blocks:
-        return empty
-    return np.concatenate(list(blocks))
+def _rows(state: Mapping[str, Any], record_path: Path, n: int, decimate: int) -> np.ndarray:
+    start = state["start"]
+    return read_shared_rows(record_path, state["layout"], n, float(start.get("t0", 0.0)),
+                            float(start.get("step", 0.0)), decimate)
 
 
-def _partial(result_cls: Any, blocks: list[np.ndarray], start: Mapping[str, Any],
-             progress_path: Path, status: str, what: str, tail: str,
+def rows_done(k: int, decimate: int, streamed: int) -> int:
+    """Rows complete when a child died computing period ``k`` (row 0 and one row per
+    ``decimate`` completed periods), or more when the child said so (``streamed``)."""
+    return max(int(streamed), 1 + int(k) // max(1, int(decimate))) if streamed else 0
+
+
+def _partial(result_cls: Any, state: Mapping[str, Any], progress: Progress, record_path: Path,
+             decimate: int, status: str, what: str, tail: str,
              signal_text: str | None = None) -> Any:
     """The result of a child that did not finish: its rows, and where it stopped."""
-    try:
-        k, unit = struct.unpack("<qq", progress_path.read_bytes()[:16])
-    except (OSError, struct.error):
-        k, unit = 0, 0
+    k, unit = progress.read()
+    start = state["start"]
     order = list(start.get("order", ()))
     comp = order[unit - 1] if 0 < unit <= len(order) else None
     t0, h = float(start.get("t0", 0.0)), float(start.get("step", 0.0))
@@ -330,32 +501,49 @@ def _partial(result_cls: Any, blocks: list[np.ndarray], start: Mapping[str, Any]
     msg = f"{where}: {what}"
     if lines:
         msg += "\n  last lines on the child's stderr:\n    " + "\n    ".join(lines)
-    data = _concat(blocks, np.empty(0, [("time", float)]))
+    if state["layout"] is not None:
+        data = _rows(state, record_path, rows_done(k, decimate, state["rows"]), decimate)
+    else:
+        data = np.empty(0, [("time", float)])
     failure = {"component": comp, "time": t, "function": "fmi2DoStep" if comp else None,
                "status": signal_text or status, "log": lines}
-    return result_cls(data=data, status=status, error=msg, steps=max(0, len(data) - 1),
+    return result_cls(data=data, status=status, error=msg,
+                      steps=k if state["layout"] is not None else 0,
                       step_size=h, algorithm=start.get("algorithm", ""),
                       order=tuple(order), failure=failure)
 
 
 def run_child_main() -> None:
-    """Entry point of the ``cosim run`` child: one request, rows streamed, one result."""
+    """Entry point of the ``cosim run`` child: requests one after the other (until stdin
+    closes), rows into the shared record, one result each."""
     die_with_parent()
     out = os.fdopen(os.dup(1), "wb")
     os.dup2(2, 1)  # anything an FMU prints goes to stderr, never into the protocol
     sys.stdout = sys.stderr
     inp = sys.stdin.buffer
-    head = inp.read(8)
-    if len(head) < 8:
-        return
-    msg = pickle.loads(inp.read(struct.unpack("<Q", head)[0]))
+    pages: dict[str, Any] = {}
+    while True:
+        head = inp.read(8)
+        if len(head) < 8:
+            break
+        msg = pickle.loads(inp.read(struct.unpack("<Q", head)[0]))
+        if msg["progress"] not in pages:
+            pages[msg["progress"]] = map_progress(msg["progress"])
+        _child_run(msg, out, pages[msg["progress"]])
+        out.flush()
+    # FMUs built with plain pythonfmu 0.7 (users' FMUs; this project's ship their own export
+    # library, which exits cleanly) finalise the interpreter from a library destructor, which
+    # can abort at exit: the parent has everything, so leave without running destructors
+    os._exit(0)
+
+
+def _child_run(msg: Mapping[str, Any], out: Any, progress: Any) -> None:
+    """One run in the child: start message, rows into the shared record, the result."""
     from .master import Master, MasterError
     from .safe_archive import ArchiveError, UnsafeXMLError
     from .ssp import SSPError
 
-    fd = os.open(msg["progress"], os.O_RDWR)
-    mm = mmap.mmap(fd, 16)
-    progress = (ctypes.c_int64 * 2).from_buffer(mm)
+    streamed = [0]
     try:
         master = Master(msg["system"], **msg["master"])
         run = dict(msg["run"])
@@ -364,17 +552,16 @@ def run_child_main() -> None:
                        "step": master.step, "algorithm": master.algorithm,
                        "timing": master.timing_report()})
 
-        def sink(rows: np.ndarray) -> None:
-            send_msg(out, {"type": "rows", "data": rows})
+        def sink(rows: np.ndarray) -> None:  # about every 2000 steps: a count, no data
+            streamed[0] += len(rows)
+            send_msg(out, {"type": "rows", "n": streamed[0]})
 
-        res = master.run(sink=sink, progress=progress, **run)
+        res = master.run(sink=sink, progress=progress,
+                         record_buffers=shared_record(msg["record"],
+                                                      lambda m: send_msg(out, m)), **run)
     except (MasterError, SSPError, ArchiveError, UnsafeXMLError, ValueError, OSError) as e:
         send_msg(out, {"type": "error", "message": str(e)})
         return
-    res.data = res.data[:0]  # the rows went in blocks already
-    send_msg(out, {"type": "done", "result": res})
-    out.flush()
-    # FMUs built with plain pythonfmu 0.7 (users' FMUs; this project's ship their own export
-    # library, which exits cleanly) finalise the interpreter from a library destructor, which
-    # can abort at exit: the parent has everything, so leave without running destructors
-    os._exit(0)
+    n = len(res.data)
+    res.data = res.data[:0]  # the rows are in the shared record
+    send_msg(out, {"type": "done", "result": res, "rows": n})

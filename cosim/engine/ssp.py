@@ -17,6 +17,7 @@ only, so the document is walked here; tests cross-check the result against ``rea
 from __future__ import annotations
 
 import atexit
+import dataclasses
 import hashlib
 import io
 import os
@@ -47,6 +48,7 @@ __all__ = [
     "write_ssp",
     "validate_ssd_bytes",
     "fmu_parameters",
+    "replace_component",
     "NS",
 ]
 
@@ -436,30 +438,60 @@ def _model_description_root(fmu: Path) -> ET.Element:
     return parse_xml(data, f"{fmu}!modelDescription.xml")
 
 
+#: FMI 3.0 variable elements and the SSP 1.0 type each maps to (SSP 1.0 knows the FMI 2.0
+#: types: an FMI 3.0 Float64 is an ssc:Real connector, an Int32 an ssc:Integer)
+FMI3_SSP_TYPES = {"Float64": "Real", "Float32": "Real", "Int8": "Integer", "UInt8": "Integer",
+                  "Int16": "Integer", "UInt16": "Integer", "Int32": "Integer",
+                  "UInt32": "Integer", "Int64": "Integer", "UInt64": "Integer",
+                  "Boolean": "Boolean", "String": "String", "Enumeration": "Enumeration",
+                  "Binary": "Binary"}
+
+
+def _variable_elements(root: ET.Element) -> list[tuple[ET.Element, ET.Element | None, str]]:
+    """``(variable element, typed element, SSP type)`` of an FMI 2.0 (``ScalarVariable``
+    with a type child) or FMI 3.0 (a typed element under ``ModelVariables``) description."""
+    out: list[tuple[ET.Element, ET.Element | None, str]] = []
+    if str(root.get("fmiVersion", "2.0")).startswith("3."):
+        mv = root.find("ModelVariables")
+        for el in (list(mv) if mv is not None else []):
+            if el.tag in FMI3_SSP_TYPES:
+                out.append((el, el, FMI3_SSP_TYPES[el.tag]))
+        return out
+    for sv in root.iter("ScalarVariable"):
+        el = next((c for c in sv if c.tag in _TYPES), None)
+        out.append((sv, el, el.tag if el is not None else "Real"))
+    return out
+
+
 def _fmu_variables(fmu: Path) -> dict[str, tuple[str, str]]:
-    """name -> (type, causality) from an FMU's modelDescription (read safely)."""
+    """name -> (SSP type, causality) from an FMU's modelDescription (read safely; FMI 2.0
+    or 3.0)."""
     out = {}
-    for sv in _model_description_root(fmu).iter("ScalarVariable"):
-        t = next((c.tag for c in sv if c.tag in _TYPES), "Real")
+    for sv, _, t in _variable_elements(_model_description_root(fmu)):
         out[sv.get("name", "")] = (t, sv.get("causality", "local"))
     return out
 
 
 def fmu_parameters(fmu: str | os.PathLike) -> dict[str, tuple[str, Any]]:
-    """Parameters of an FMU with their start values: name -> (type, start).
+    """Parameters of an FMU with their start values: name -> (SSP type, start).
 
-    Reads ``modelDescription.xml`` safely; the start is converted to its type (Real: float,
-    Integer: int, Boolean: bool, String: str) and variables without a start are left out.
+    Reads ``modelDescription.xml`` safely (FMI 2.0 or 3.0); the start is converted to its
+    type (Real: float, Integer: int, Boolean: bool, String: str; an FMI 3.0 String's start is
+    its ``<Start value>`` child), and variables without a start are left out, as are FMI 3.0
+    arrays (several start values: SSP 1.0 parameters are scalars).
     """
     out: dict[str, tuple[str, Any]] = {}
-    for sv in _model_description_root(Path(fmu)).iter("ScalarVariable"):
-        if sv.get("causality") != "parameter":
+    for sv, el, t in _variable_elements(_model_description_root(Path(fmu))):
+        if sv.get("causality") != "parameter" or el is None:
             continue
-        el = next((c for c in sv if c.tag in _TYPES), None)
-        if el is None or el.get("start") is None:
+        if el.find("Dimension") is not None:
             continue
         raw = el.get("start")
-        t = el.tag
+        if raw is None and t == "String":
+            start = el.find("Start")
+            raw = start.get("value") if start is not None else None
+        if raw is None:
+            continue
         if t == "Real":
             value: Any = float(raw)
         elif t in ("Integer", "Enumeration"):
@@ -470,6 +502,64 @@ def fmu_parameters(fmu: str | os.PathLike) -> dict[str, tuple[str, Any]]:
             value = raw
         out[sv.get("name", "")] = (t, value)
     return out
+
+
+def replace_component(system: System, component: str, fmu: str | os.PathLike
+                      ) -> tuple[System, list[str]]:
+    """A copy of ``system`` whose ``component`` runs the FMU ``fmu`` instead (e.g. another
+    controller in the same loop).
+
+    The connections stay; each must name a variable of the new FMU with a compatible
+    causality (an input stays an input, an output an output). The system's parameter bindings
+    of ``component`` are kept where the new FMU declares that variable as settable and
+    dropped otherwise (an FSTC has no ``gamma_a``): the names dropped are returned.
+
+    Raises
+    ------
+    SSPError
+        An unknown component, a missing FMU, or a connection the new FMU cannot serve
+        (naming the connector).
+    """
+    if component not in system.components:
+        raise SSPError(f"system {system.name!r} has no component {component!r} (components: "
+                       f"{', '.join(system.components) or 'none'})")
+    path = Path(fmu).resolve()
+    if not path.is_file():
+        raise SSPError(f"component {component}: FMU {path} not found")
+    try:
+        variables = _fmu_variables(path)
+    except (ArchiveError, UnsafeXMLError, OSError, KeyError, zipfile.BadZipFile) as e:
+        raise SSPError(f"component {component}: {path.name}: cannot read its "
+                       f"modelDescription.xml ({e})") from None
+    for c in system.connections:
+        for elem, conn, want in ((c.start_element, c.start_connector, "output"),
+                                 (c.end_element, c.end_connector, "input")):
+            if elem != component:
+                continue
+            if conn not in variables:
+                raise SSPError(f"component {component}: {path.name} has no variable "
+                               f"{conn!r} (connection {c.start} -> {c.end})")
+            causality = variables[conn][1]
+            if causality != want:
+                raise SSPError(f"component {component}: {path.name}'s {conn!r} is "
+                               f"{causality}, the connection {c.start} -> {c.end} needs "
+                               f"an {want}")
+    kept: dict[str, Any] = {}
+    dropped: list[str] = []
+    prefix = f"{component}."
+    for name, value in system.parameters.items():
+        var = name[len(prefix):] if name.startswith(prefix) else None
+        if var is not None and (var not in variables or variables[var][1] in
+                                ("output", "calculatedParameter", "independent")):
+            dropped.append(name)
+        else:
+            kept[name] = value
+    components = {k: (path if k == component else v) for k, v in system.components.items()}
+    types = {k: v for k, v in system.connector_types.items()
+             if not k.startswith(prefix) or k[len(prefix):] in variables}
+    new = dataclasses.replace(system, components=components, parameters=kept,
+                              connections=list(system.connections), connector_types=types)
+    return new, dropped
 
 
 def _parameter_set(parent: ET.Element, set_name: str, items: list[tuple[str, Any]],

@@ -14,14 +14,25 @@ On top, for FMUs this project builds or runs:
   FMUs the GUID's text must appear in the shared library (FMUs compiled from C keep their
   instantiation token as a string constant and compare it in ``fmi2Instantiate``, which the
   master calls with the description's GUID);
-* FMI 2.0 with a co-simulation interface, binary for this platform present;
-* every Real input, output and parameter declares a unit -- a **warning**, not a problem:
-  units are optional in FMI and in this project's build (a TOML controller without
-  ``state_units`` is valid), so ``cosim validate`` reports them and still passes;
-* every output states its ``dependencies`` (the master derives the Gauss-Seidel order and
-  detects algebraic loops from them; absent means "depends on every input");
-* Integer and Boolean variables are discrete (or fixed/tunable/constant parameters);
-* outputs have a defined initial value (``InitialUnknowns`` or ``initial="exact"``).
+* FMI 2.0 or 3.0 with a co-simulation interface, binary for this platform present
+  (FMI 2.0 ``binaries/linux64``, FMI 3.0 ``binaries/x86_64-linux``);
+* Integer and Boolean variables (FMI 3.0: IntN, UIntN, Boolean) are discrete (or
+  fixed/tunable/constant parameters).
+
+**Warnings** (reported, the FMU still passes: nothing of them breaks a run), each with its fix:
+
+* a Real (Float64) input, output or parameter without a unit: units are optional in FMI and
+  in this project's build (a TOML controller without ``state_units`` is valid);
+* an output without ``dependencies``: the master then treats it as depending on every input
+  (the derived order still puts a sampled-data controller first, :mod:`cosim.engine.order`),
+  so the order and the algebraic-loop check are conservative, not wrong;
+* an FMI 2.0 output neither ``initial="exact"`` nor listed in ``InitialUnknowns``: the value
+  after initialisation is the FMU's, which the master reads before the first step.
+
+pythonfmu 0.7 writes neither ``dependencies`` nor ``InitialUnknowns`` (its
+``ModelStructure`` lists the outputs only), so every plain pythonfmu FMU gets these two
+warnings; fmpy's own check of the same gaps is reported as a warning too (its message names
+the ``InitialUnknowns`` it expected).
 """
 
 from __future__ import annotations
@@ -113,7 +124,7 @@ def validate_fmu(path: str | os.PathLike) -> list[Problem]:
     -------
     list of Problem
     """
-    from fmpy import platform
+    from fmpy import platform, platform_tuple
 
     from .master import MasterError, extract_fmu, load_model_description
 
@@ -128,7 +139,8 @@ def validate_fmu(path: str | os.PathLike) -> list[Problem]:
     except (UnsafeXMLError, OSError) as e:
         return [Problem("cosim", f"{p.name}: {e}")]
     found, md = _fmpy_problems(unzipdir)  # read once (200,000 variables: seconds)
-    problems += [Problem("fmpy", m.strip()) for m in found]
+    problems += [Problem("fmpy", m.strip(), "warning" if _structure_gap(m) else "error")
+                 for m in found]
     if md is None:
         try:
             md = load_model_description(unzipdir, p.name, check_names=False)
@@ -146,21 +158,26 @@ def validate_fmu(path: str | os.PathLike) -> list[Problem]:
         if mismatch:
             problems.append(Problem("cosim", mismatch))
 
-    if not str(md.fmiVersion).startswith("2."):
-        problems.append(Problem("cosim", f"FMI version {md.fmiVersion}: the master runs 2.0"))
+    version = str(md.fmiVersion)
+    fmi3 = version.startswith("3.")
+    if not (version.startswith("2.") or fmi3):
+        problems.append(Problem("cosim", f"FMI version {version}: the master runs 2.0 and 3.0"))
     if md.coSimulation is None:
         problems.append(Problem("cosim", "no co-simulation interface"))
     else:
-        lib = unzipdir / "binaries" / platform / (md.coSimulation.modelIdentifier + ".so")
+        folder = platform_tuple if fmi3 else platform
+        lib = unzipdir / "binaries" / folder / (md.coSimulation.modelIdentifier + ".so")
         if platform.startswith("linux") and not lib.is_file():
-            problems.append(Problem("cosim", f"no binary for {platform} ({lib.name})"))
+            problems.append(Problem("cosim", f"no binary for {folder} ({lib.name})"))
+    pythonfmu = (unzipdir / "resources" / "slavemodule.txt").is_file()
     for v in md.modelVariables:
-        if v.type == "Real" and v.causality in ("input", "output", "parameter"):
+        if v.type in ("Real", "Float64", "Float32") and \
+                v.causality in ("input", "output", "parameter"):
             unit = v.unit or (v.declaredType.unit if v.declaredType is not None else None)
             if not unit:
-                problems.append(Problem("cosim", f"{v.name}: Real {v.causality} without a unit",
-                                        "warning"))
-        if v.type in ("Integer", "Boolean"):
+                problems.append(Problem("cosim", f"{v.name}: {v.type} {v.causality} without a "
+                                                 "unit", "warning"))
+        if v.type in ("Integer", "Boolean") or (fmi3 and "Int" in v.type):
             ok = v.variability == "discrete" or (
                 v.causality in ("parameter", "calculatedParameter")
                 and v.variability in ("fixed", "tunable", "constant")) or \
@@ -170,6 +187,7 @@ def validate_fmu(path: str | os.PathLike) -> list[Problem]:
                                                  f"{v.variability!r} (should be discrete)"))
     outputs = {id(u.variable): u for u in md.outputs}
     initial = {id(u.variable) for u in md.initialUnknowns}
+    no_deps, no_initial = [], []
     for v in md.modelVariables:
         if v.causality != "output":
             continue
@@ -177,12 +195,40 @@ def validate_fmu(path: str | os.PathLike) -> list[Problem]:
         if u is None:
             problems.append(Problem("cosim", f"{v.name}: output missing in ModelStructure"))
         elif u.dependencies is None:
-            problems.append(Problem("cosim", f"{v.name}: output without dependencies "
-                                             "(treated as depending on every input)"))
-        if v.initial not in ("exact",) and id(v) not in initial:
-            problems.append(Problem("cosim", f"{v.name}: output neither initial=\"exact\" nor "
-                                             "listed in InitialUnknowns"))
+            no_deps.append(v.name)
+        if not fmi3 and v.initial not in ("exact",) and id(v) not in initial:
+            no_initial.append(v.name)
+    if no_deps:
+        problems.append(Problem("cosim", f"output(s) {', '.join(no_deps)} without dependencies: "
+                                         "the master takes each as depending on every input "
+                                         "(fix: " + _DEPS_FIX[pythonfmu] + ")", "warning"))
+    if no_initial:
+        problems.append(Problem("cosim", f"output(s) {', '.join(no_initial)} neither "
+                                         "initial=\"exact\" nor listed in InitialUnknowns: the "
+                                         "master reads their values after initialisation (fix: "
+                                + _INITIAL_FIX[pythonfmu] + ")", "warning"))
     return problems
+
+
+_DEPS_FIX = {
+    False: 'declare dependencies="..." on the <Unknown> of the output in ModelStructure '
+           '(empty for none)',
+    True: "pythonfmu 0.7 cannot declare them: add dependencies=\"\" (or the input indices) "
+          "to the output's <Unknown> in the FMU's modelDescription.xml, or build the slave "
+          "with this project's fmu_export, which declares them",
+}
+_INITIAL_FIX = {
+    False: "list the output in <InitialUnknowns> or give it initial=\"exact\" and a start",
+    True: "pythonfmu 0.7 writes no <InitialUnknowns>: give the output a start value "
+          "(initial=\"exact\"), or add <InitialUnknowns> to the modelDescription.xml",
+}
+
+
+def _structure_gap(message: str) -> bool:
+    """True for fmpy's findings about a ModelStructure that leaves out InitialUnknowns or
+    dependencies (what pythonfmu 0.7 never writes): reported as warnings."""
+    text = message.lower()
+    return "initialunknown" in text or "initial unknown" in text
 
 
 def format_problems(path: str | os.PathLike, problems: list[Problem]) -> str:

@@ -4,7 +4,11 @@ Writes, for each FMU, the files the FMI cross-check repository (modelica/fmi-cro
 expects of an exporting tool, in its layout
 ``<DIR>/fmus/2.0/cs/linux64/<Tool>/<version>/<Name>/``: ``<Name>.fmu``, ``<Name>_in.csv`` (the
 inputs, where the FMU has inputs), ``<Name>_ref.csv`` (the reference outputs), ``<Name>_ref.opt``
-(StartTime, StopTime, StepSize, RelTol) and ``README.md``.
+(StartTime, StopTime, StepSize, RelTol) and ``README.md``. ``fmi=3`` (``--fmi 3``) writes the
+native FMI 3.0 FMUs (``<fmu_dir>/native-fmi3``, built when missing or stale) under
+``<DIR>/fmus/3.0/cs/linux64/...`` (the repository's platform names), with the same signals:
+fmpy's repository validator skips FMI 3.0 folders, so each is checked with its
+``validate_test_fmu`` (tested).
 
 Where the signals come from: the inputs are those each FMU receives in the paper's loop of the
 FMUs with their default parameters (IT2-AFSTC's loop for the arm; each controller's own loop;
@@ -42,8 +46,9 @@ def _variables(fmu: Path) -> tuple[list[str], list[str]]:
     from fmpy import read_model_description
 
     md = read_model_description(str(fmu))
-    ins = [v.name for v in md.modelVariables if v.causality == "input" and v.type == "Real"]
-    outs = [v.name for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+    real = ("Real", "Float64")
+    ins = [v.name for v in md.modelVariables if v.causality == "input" and v.type in real]
+    outs = [v.name for v in md.modelVariables if v.causality == "output" and v.type in real]
     return ins, outs
 
 
@@ -104,7 +109,7 @@ def _simulate_alone(fmu: Path, in_csv: Path | None, outputs: Sequence[str], h: f
 
 def write_fmi_cross_check(out_dir: str | Path, fmu_dir: str | Path | None = None,
                           t_end: float = 1.0, h: float = 1e-3,
-                          names: Sequence[str] = tuple(_LOOP_OF)) -> list[Path]:
+                          names: Sequence[str] = tuple(_LOOP_OF), fmi: int = 2) -> list[Path]:
     """Write the cross-check folders of ``names`` under ``out_dir`` (see the module docstring).
 
     Parameters
@@ -118,6 +123,9 @@ def write_fmi_cross_check(out_dir: str | Path, fmu_dir: str | Path | None = None
         the repository's 1 MB limit).
     names : sequence of str
         FMUs to export (default the five standard FMUs).
+    fmi : {2, 3}
+        2: the pythonfmu FMUs of ``fmu_dir``; 3: the native FMI 3.0 FMUs of
+        ``<fmu_dir>/native-fmi3`` (``fmus/3.0/cs/linux64/...``).
 
     Returns
     -------
@@ -132,14 +140,22 @@ def write_fmi_cross_check(out_dir: str | Path, fmu_dir: str | Path | None = None
     from .paper_fmu import PAPER_FMU, load_build_script
     from .paper_ssp import write_paper_ssp
 
+    if fmi not in (2, 3):
+        raise ValueError(f"fmi = {fmi!r}: 2 or 3")
     t_end, _ = study_options(t_end, None, h)
     unknown = [n for n in names if n not in _LOOP_OF]
     if unknown:
         raise ValueError(f"FMU {unknown[0]!r}: known FMUs are {', '.join(_LOOP_OF)}")
     out = Path(out_dir)
     fmus = Path(fmu_dir) if fmu_dir is not None else Path(__file__).resolve().parents[2] / "dist"
-    load_build_script().ensure_built(fmus, sorted(set(names) | {"TwoLinkArm", "Reference"}
-                                                  | {PAPER_FMU[_LOOP_OF[n]] for n in names}))
+    needed = sorted(set(names) | {"TwoLinkArm", "Reference"}
+                    | {PAPER_FMU[_LOOP_OF[n]] for n in names})
+    load_build_script().ensure_built(fmus, needed)
+    if fmi == 3:
+        from fmu_export.native_cache import ensure_native_built
+
+        ensure_native_built(fmus, needed, fmi_version=3)
+        fmus = fmus / "native-fmi3"
     n = round(t_end / h)
     loops: dict[str, Any] = {}
     written = []
@@ -158,7 +174,7 @@ def write_fmi_cross_check(out_dir: str | Path, fmu_dir: str | Path | None = None
             loops[loop_name] = res.data
         data = loops[loop_name]
         fmu = fmus / f"{name}.fmu"
-        model_dir = out / "fmus" / "2.0" / "cs" / "linux64" / TOOL / __version__ / name
+        model_dir = out / "fmus" / f"{fmi}.0" / "cs" / "linux64" / TOOL / __version__ / name
         model_dir.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(fmu, model_dir / f"{name}.fmu")
         time = np.arange(n + 1) * h
@@ -172,23 +188,28 @@ def write_fmi_cross_check(out_dir: str | Path, fmu_dir: str | Path | None = None
                    {o: ref[:, i + 1] for i, o in enumerate(outs)})
         (model_dir / f"{name}_ref.opt").write_text(
             f"StartTime,0.0\nStopTime,{t_end!r}\nStepSize,{h!r}\nRelTol,1e-06\n")
-        (model_dir / "README.md").write_text(_readme(name, loop_name, ins, t_end, h))
+        (model_dir / "README.md").write_text(_readme(name, loop_name, ins, t_end, h, fmi))
         written.append(model_dir)
     shutil.rmtree(out / ".loops", ignore_errors=True)
     return written
 
 
-def _readme(name: str, loop: str, ins: Sequence[str], t_end: float, h: float) -> str:
+def _readme(name: str, loop: str, ins: Sequence[str], t_end: float, h: float,
+            fmi: int = 2) -> str:
     src = (f"`{name}_in.csv` holds the inputs {name} receives in the paper's {loop} loop "
            "(the FMUs' default parameters; Gauss-Seidel: controller, arm, reference), row k = the "
            "values read at t_k = k h. "
            if ins else f"{name} has no inputs. ")
+    kind = (f"Exported by {TOOL} (pythonfmu 0.7 slaves; `python build_fmus.py`). FMI 2.0 "
+            f"co-simulation, linux64. The FMU embeds no interpreter: the host process must run "
+            f"CPython 3.11 with numpy (see the project README, \"What a tool user's machine "
+            f"needs\").\n\n" if fmi == 2 else
+            f"Exported by {TOOL} (native C99 FMU; `python build_fmus.py --native --fmi 3`). "
+            f"FMI 3.0 co-simulation, binaries x86_64-linux and x86_64-windows, sources "
+            f"included (`sources/buildDescription.xml`); nothing is needed on the host.\n\n")
     return (
         f"# {name}\n\n"
-        f"Exported by {TOOL} (pythonfmu 0.7 slaves; `python build_fmus.py`). FMI 2.0 "
-        f"co-simulation, linux64. The FMU embeds no interpreter: the host process must run "
-        f"CPython 3.11 with numpy (see the project README, \"What a tool user's machine "
-        f"needs\").\n\n"
+        + kind +
         f"{src}`{name}_ref.csv` is the FMU run alone with its default parameters and those "
         f"inputs by fmpy's `simulate_fmu` (fixed communication step {h:g} s = output "
         f"interval, {t_end:g} s). Sampled-data outputs (controllers' `u`, `s`, `e`, gains) "
@@ -199,18 +220,21 @@ def _readme(name: str, loop: str, ins: Sequence[str], t_end: float, h: float) ->
 
 
 def add_fmi_cross_check_parser(subparsers: Any):
-    """Register ``cosim fmi-cross-check --out DIR [--fmu-dir DIR] [--t-end T] [--only NAME...]``."""
+    """Register ``cosim fmi-cross-check --out DIR [--fmu-dir DIR] [--t-end T] [--only NAME...]
+    [--fmi 2|3]``."""
     p = subparsers.add_parser("fmi-cross-check",
                               help="write fmi-cross-check results (ref/in CSVs, opt, README)")
     p.add_argument("--out", required=True, help="vendor repository folder to write into")
     p.add_argument("--fmu-dir", default=None, help="folder of the FMUs (default dist/)")
     p.add_argument("--t-end", type=float, default=1.0, help="reference horizon (s), default 1")
     p.add_argument("--only", nargs="+", default=None, choices=list(_LOOP_OF))
+    p.add_argument("--fmi", type=int, choices=(2, 3), default=2,
+                   help="2: the pythonfmu FMUs; 3: the native FMI 3.0 FMUs (fmus/3.0/cs/...)")
 
     def handler(args) -> int:
         try:
             dirs = write_fmi_cross_check(args.out, args.fmu_dir, t_end=args.t_end,
-                                         names=args.only or tuple(_LOOP_OF))
+                                         names=args.only or tuple(_LOOP_OF), fmi=args.fmi)
         except ValueError as exc:
             print(f"cosim fmi-cross-check: error: {exc}", file=sys.stderr)
             return 2

@@ -25,6 +25,7 @@ import numpy as np
 from fmu_plant.arm import ArmParams, ArmSimulator, finite_float
 from fmu_plant.reference import SinusoidReference
 
+from ..engine.results import format_csv_rows
 from .metrics import compute_metrics
 
 __all__ = ["CSV_COLUMNS", "Trajectory", "run_closed_loop"]
@@ -119,10 +120,9 @@ class Trajectory:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         data = self.table()
-        with path.open("w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(CSV_COLUMNS)
-            w.writerows([repr(float(v)) for v in row] for row in data.tolist())
+        with path.open("wb") as fh:
+            fh.write((",".join(CSV_COLUMNS) + "\n").encode())
+            fh.write(format_csv_rows(list(data.T)))
         return path
 
     @classmethod

@@ -9,7 +9,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.signal import butter, filtfilt
 
 __all__ = ["METRIC_KEYS", "chattering_index", "compute_metrics", "highpass"]
 
@@ -56,6 +55,8 @@ def highpass(u: np.ndarray, h: float, cutoff_hz: float = CHATTER_CUTOFF_HZ,
     order : int
         Filter order (forward-backward doubles the effective order).
     """
+    from scipy.signal import butter, filtfilt  # here: importing this module stays cheap
+
     fs = 1.0 / h
     if not 0.0 < cutoff_hz < 0.5 * fs:
         raise ValueError(f"cutoff_hz must be in (0, {0.5 * fs}) Hz (Nyquist of h={h}), "

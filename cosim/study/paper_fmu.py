@@ -5,7 +5,9 @@ sources'), writes the paper loop as SSP files next to the results, runs the five
 DESIGN.md section 3 under :class:`cosim.master.Master` and writes the same ``metrics.json``,
 CSVs, figures and ``report.md`` as the in-process runner (:mod:`cosim.study.experiments`), plus
 ``steps_per_s`` per run. ``native=True`` (``cosim paper --native``) runs the same study through
-the native (C) FMI 2.0 FMUs of ``<fmu_dir>/native/``, built there when missing or stale.
+the native (C) FMI 2.0 FMUs of ``<fmu_dir>/native/``, built there when missing or stale;
+``fmi=3`` (``cosim paper --native --fmi 3``) through the native FMI 3.0 FMUs of
+``<fmu_dir>/native-fmi3/``.
 """
 
 from __future__ import annotations
@@ -51,12 +53,17 @@ def load_build_script():
 
 
 def paper_parameters(run: PaperRun) -> dict[str, Any]:
-    """FMU parameters of one run: the plant's Coriolis form, integrator and start state, and
+    """FMU parameters of one run: the plant (every ArmParams field: masses, lengths, mass
+    variation, disturbance, Coriolis form), integrator and start state, and
     every parameter of the controller from the run's configuration (gains, adaptation rates,
     G-hat0, universes), so that an SSP carrying them reproduces the run in any host."""
     cfg = run.controller_config()
+    arm = run.arm_params().to_dict()  # the paper's plant (the FMU's defaults: the nominal arm)
     params: dict[str, Any] = {
-        "Arm.coriolis_paper": run.coriolis == "paper",
+        "Arm.coriolis_paper": arm.pop("coriolis") == "paper",
+        **{f"Arm.{k}": v for k, v in arm.items() if not isinstance(v, list)},
+        **{f"Arm.{k}[{i + 1}]": x for k, v in arm.items() if isinstance(v, list)
+           for i, x in enumerate(v)},
         "Arm.integrator": run.integrator,
         "Arm.q0[1]": run.x0[0], "Arm.q0[2]": run.x0[1],
         "Arm.dq0[1]": run.x0[2], "Arm.dq0[2]": run.x0[3],
@@ -130,6 +137,8 @@ def run_paper_through_fmus(
     csv: bool = True,
     progress: Callable[[str], None] | None = None,
     native: bool = False,
+    fmi: int = 2,
+    runner: Callable[..., Any] | None = None,
 ) -> dict[str, Any]:
     """Run the paper's study through the FMUs and write its results into ``out_dir``.
 
@@ -147,6 +156,11 @@ def run_paper_through_fmus(
         Run the native (C) FMI 2.0 FMUs of ``<fmu_dir>/native/`` instead; missing or stale
         ones are built there (:func:`fmu_export.native_cache.ensure_native_built`, against the
         pythonfmu FMUs of ``fmu_dir``, which are kept fresh first: they are the contract).
+    fmi : {2, 3}
+        With ``native``: the FMI version of the native FMUs (3: ``<fmu_dir>/native-fmi3/``).
+    runner : callable, optional
+        ``runner(ssp, master_args, run_args) -> RunResult`` runs one co-simulation (default:
+        in this process); ``cosim paper`` passes :func:`cosim.engine.isolate.run_isolated`.
 
     Returns
     -------
@@ -154,6 +168,9 @@ def run_paper_through_fmus(
         As :func:`~cosim.study.experiments.run_paper_in_process`, plus ``"ssp"`` (run -> SSP path)
         and ``"rebuilt"`` (the FMUs built by this call).
     """
+    if fmi not in (2, 3) or (fmi == 3 and not native):
+        raise ValueError(f"fmi = {fmi!r}: 2, or 3 with native=True (the FMI 3.0 FMUs are "
+                         "native)")
     t_end, ss_start = study_options(t_end, ss_start, min(r.h for r in runs))
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -164,11 +181,13 @@ def run_paper_through_fmus(
     if native:
         from fmu_export.native_cache import ensure_native_built
 
-        rebuilt += ensure_native_built(fmus, names)
-        fmus, kind = fmus / "native", "native FMUs"
+        rebuilt += ensure_native_built(fmus, names, fmi_version=fmi)
+        fmus = fmus / ("native" if fmi == 2 else "native-fmi3")
+        kind = "native FMUs" if fmi == 2 else "native FMI 3.0 FMUs"
     if progress is not None and rebuilt:
-        progress("built " + ", ".join(f"native/{p.name}" if p.parent.name == "native"
-                                      else p.name for p in rebuilt))
+        progress("built " + ", ".join(f"{p.parent.name}/{p.name}"
+                                      if p.parent.name.startswith("native") else p.name
+                                      for p in rebuilt))
     ssp_files: dict[str, Path] = {}
     trajs: dict[str, Trajectory] = {}
     steps_per_s: dict[str, float] = {}
@@ -180,14 +199,16 @@ def run_paper_through_fmus(
             progress(f"running {run.name} through {fmus.name}/{fmu}.fmu ({t_end:g} s, "
                      f"{algorithm})")
         t0 = time.perf_counter()
-        result = Master(ssp, step=run.h, algorithm=algorithm).run(
-            stop_time=t_end, quiet=progress is None)
+        master_args = {"step": run.h, "algorithm": algorithm}
+        run_args = {"stop_time": t_end, "quiet": progress is None}
+        result = (runner(ssp, master_args, run_args) if runner is not None
+                  else Master(ssp, **master_args).run(**run_args))
         wall = time.perf_counter() - t0
         tr = trajectory_from_result(run.name, result, run.h, t_end,
                                     {"coriolis": run.coriolis, "integrator": run.integrator,
                                      "substep": run.substep,
                                      "x0": list(run.x0), "algorithm": algorithm,
-                                     "ssp": ssp.name, "native": native})
+                                     "ssp": ssp.name, "native": native, "fmi": fmi})
         tr.wall_s = wall
         trajs[run.name] = tr
         steps_per_s[run.name] = result.steps / result.wall_s if result.wall_s > 0 else 0.0

@@ -66,7 +66,8 @@ def write_report(
     """Write ``report.md`` with the settings, the metrics table, the claims and the figures.
 
     ``beyond`` (metrics of the presets beyond the paper) and ``beyond_claims`` get a section of
-    their own, marked as this project's and not the paper's.
+    their own right after the paper's metrics table, marked as this project's and not the
+    paper's.
 
     Figure and CSV links are relative to the report's folder.
     """
@@ -95,20 +96,14 @@ def write_report(
         out.append("**Failed runs:** " + "; ".join(
             f"{n}: {m.get('error')}" for n, m in failed.items()))
         out.append("")
-    if claims:
-        out.append("## The paper's claims")
-        out.append("")
-        out.append("| claim | holds | numbers |")
-        out.append("|---|---|---|")
-        for text, holds, detail in claims:
-            out.append(f"| {text} | {'yes' if holds else '**NO**'} | {detail} |")
-        out.append("")
     if beyond:
         out.append("## Beyond the paper: this project's presets (not the paper's)")
         out.append("")
-        out.append("Same plant, reference and settings; the controllers are IT2-AFSTC with "
-                   "options this project adds (issue 13; `fmu_controller.config.paper_config`). "
-                   "They are not part of the paper's experiment and its claims above.")
+        out.append("Beside the paper's runs above: same plant, reference and settings; the "
+                   "controllers are IT2-AFSTC with options this project adds (issue 13; "
+                   "`fmu_controller.config.paper_config`). They are **not** part of the "
+                   "paper's experiment nor of its claims below (`cosim paper --no-presets` "
+                   "leaves them out).")
         out.append("")
         out.append(metrics_table_markdown(beyond))
         out.append("")
@@ -118,6 +113,14 @@ def write_report(
             for text, holds, detail in beyond_claims:
                 out.append(f"| {text} | {'yes' if holds else '**NO**'} | {detail} |")
             out.append("")
+    if claims:
+        out.append("## The paper's claims")
+        out.append("")
+        out.append("| claim | holds | numbers |")
+        out.append("|---|---|---|")
+        for text, holds, detail in claims:
+            out.append(f"| {text} | {'yes' if holds else '**NO**'} | {detail} |")
+        out.append("")
     if csv_files:
         out.append("## Trajectories")
         out.append("")

@@ -101,6 +101,10 @@ void pinv_apply(const double g[CTL_P * CTL_K], const double v[CTL_P], double u[C
     const double s = fabs(g[0]);
     *sigma_min = s;
     u[0] = s > CTL_PINV_RCOND * s ? (1.0 / g[0]) * v[0] : 0.0;
+    if (!isfinite(s)) { /* a non-finite G: no pseudo-inverse (numpy's SVD raises) */
+        u[0] = NAN;
+        *sigma_min = NAN;
+    }
 #else
     double w[CTL_P][CTL_K], vm[CTL_P][CTL_P], sigma[CTL_P], smax = 0.0;
     int i, l;
@@ -114,6 +118,14 @@ void pinv_apply(const double g[CTL_P * CTL_K], const double v[CTL_P], double u[C
             smax = sigma[i];
     for (l = 0; l < CTL_K; ++l)
         u[l] = 0.0;
+    for (i = 0; i < CTL_P; ++i)
+        if (!isfinite(sigma[i])) { /* a NaN/inf singular value is not "below the cutoff":
+                                     * no pseudo-inverse (numpy's SVD raises) */
+            for (l = 0; l < CTL_K; ++l)
+                u[l] = NAN;
+            *sigma_min = NAN;
+            return;
+        }
     for (i = 0; i < CTL_P; ++i) {
         double proj = 0.0;
         if (!(sigma[i] > CTL_PINV_RCOND * smax))
@@ -185,6 +197,11 @@ void controller_init(Controller *c, const ControllerParams *params)
         c->reaching.mu[i] = params->mu[i];
         c->inv_s_radius[i] = 1.0 / params->s_radius[i];
     }
+    for (i = 0; i < CTL_P; ++i) {
+        /* Controller.__init__: self._phi (zero for the sign law), self._g_diag_sign */
+        c->phi[i] = CTL_REACHING == CTL_REACHING_SIGN ? 0.0 : params->phi[i];
+        c->g_diag_sign[i] = params->g_hat0[i * CTL_K + i] > 0.0 ? 1.0 : -1.0;
+    }
     sliding_surface_weights(params->lam, c->s_weight);
     /* bank rows: F (p), G (p k), then a[1..p], b[1..p] */
     for (i = 0; i < CTL_N_ROWS; ++i)
@@ -215,6 +232,9 @@ void controller_reset(Controller *c)
     c->steps = 0.0;
     memset(c->z, 0, sizeof c->z);
     memset(c->sign_s, 0, sizeof c->sign_s);
+    memset(c->vel0, 0, sizeof c->vel0);
+    memset(c->vel1, 0, sizeof c->vel1);
+    memset(c->x_prev, 0, sizeof c->x_prev);
     memset(c->u, 0, sizeof c->u);
     memset(c->s, 0, sizeof c->s);
     memset(c->e, 0, sizeof c->e);
@@ -230,13 +250,115 @@ void controller_reset(Controller *c)
 
 /* --- the control step ---------------------------------------------------------------------- */
 
+/* Controller._estimate_velocity (n = 2): the estimator's new state (vel0, vel1) and xv = x
+ * with its velocity part replaced. First step: Levant starts at z0 = x, z1 = 0, the low-pass
+ * at the measured x'; later steps advance over the elapsed dt (Levant's Euler step uses the
+ * previous sample, the low-pass the current measured x'). */
+static void estimate_velocity(const Controller *c, double dt, const double x[CTL_NP],
+                              double vel0[CTL_P], double vel1[CTL_P], double xv[CTL_NP])
+{
+    int i;
+    for (i = 0; i < CTL_NP; ++i)
+        xv[i] = x[i];
+#if CTL_N == 2
+    for (i = 0; i < CTL_P; ++i) {
+        if (c->params.velocity == CTL_VELOCITY_LEVANT) {
+            if (!c->has_t) {
+                vel0[i] = x[i];
+                vel1[i] = 0.0;
+            } else {
+                vel0[i] = c->vel0[i];
+                vel1[i] = c->vel1[i];
+                levant_step(&vel0[i], &vel1[i], c->x_prev[i], c->params.diff_lipschitz, dt);
+            }
+        } else { /* lowpass */
+            vel0[i] = 0.0;
+            vel1[i] = !c->has_t ? x[CTL_P + i]
+                                : lowpass_step(c->vel1[i], x[CTL_P + i], c->params.vel_tau, dt);
+        }
+        xv[CTL_P + i] = vel1[i];
+    }
+#else
+    (void)c;
+    (void)dt;
+    for (i = 0; i < CTL_P; ++i)
+        vel0[i] = vel1[i] = 0.0; /* velocity != measured needs n = 2 (config validation) */
+#endif
+}
+
+static const char *const QUANTITY_NAMES[CTL_Q_COUNT] = {
+    "theta", "rate", "y", "z", "u", "s", "e", "gain_a", "gain_b", "sigma_min",
+    "velocity estimate z0", "velocity estimate x'"};
+
+const char *controller_quantity_name(int quantity)
+{
+    return quantity >= 0 && quantity < CTL_Q_COUNT ? QUANTITY_NAMES[quantity] : "?";
+}
+
+/* The first non-finite entry of a[0..n) (-1: all finite). A sum of the values is finite when
+ * every value is (a NaN or an infinity makes it NaN or infinite); only a sum that is not (a
+ * non-finite value, or finite values overflowing) needs the scan. Four sums keep it short. */
+static int first_non_finite(const double *a, int n)
+{
+    double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0, sum;
+    int i = 0;
+    for (; i + 4 <= n; i += 4) {
+        s0 += a[i];
+        s1 += a[i + 1];
+        s2 += a[i + 2];
+        s3 += a[i + 3];
+    }
+    for (; i < n; ++i)
+        s0 += a[i];
+    sum = (s0 + s1) + (s2 + s3);
+    if (sum - sum == 0.0)
+        return -1;
+    for (i = 0; i < n; ++i)
+        if (!isfinite(a[i]))
+            return i;
+    return -1;
+}
+
+/* The health of a step before it is committed (an OK step leaves every learned quantity and
+ * every output finite): 0, or 1 with *failure naming the first non-finite quantity. */
+static int step_unhealthy(const Controller *c, const double z[CTL_P], const double u[CTL_K],
+                          const double s[CTL_P], const double err[CTL_NP],
+                          const double ga[CTL_P], const double gb[CTL_P], double sigma_min,
+                          const double vel0[CTL_P], const double vel1[CTL_P],
+                          ControllerFailure *failure)
+{
+    const struct {
+        const double *a;
+        int n;
+    } q[CTL_Q_COUNT] = {{c->theta_next, CTL_L}, {c->rate_next, CTL_L}, {c->y_next, CTL_N_ROWS},
+                        {z, CTL_P}, {u, CTL_K}, {s, CTL_P}, {err, CTL_P}, {ga, CTL_P},
+                        {gb, CTL_P}, {&sigma_min, 1}, {vel0, CTL_P}, {vel1, CTL_P}};
+    int k, i;
+    for (k = 0; k < CTL_Q_COUNT; ++k) {
+        i = first_non_finite(q[k].a, q[k].n);
+        if (i >= 0) {
+            failure->index = k * CTL_Q_STRIDE + i;
+            failure->value = q[k].a[i];
+            return 1;
+        }
+    }
+    if (!(sigma_min >= 0.0)) {
+        failure->index = CTL_Q_SIGMA_MIN * CTL_Q_STRIDE;
+        failure->value = sigma_min;
+        return 1;
+    }
+    return 0;
+}
+
 /* Controller.step_values (eqs 7, 8, 11/23, 13, 24). */
-ControllerStatus controller_step(Controller *c, double t, const double x[CTL_NP],
+ControllerStatus controller_step(Controller *c, double t, const double x_in[CTL_NP],
                                  const double ref[CTL_N_REF], ControllerFailure *failure)
 {
     double dt, err[CTL_NP], s[CTL_P], delta[CTL_P], s_adapt[CTL_P], z[CTL_P];
+    double x[CTL_NP], vel0[CTL_P] = {0.0}, vel1[CTL_P] = {0.0};
+    const int estimate = c->params.velocity != CTL_VELOCITY_MEASURED;
     double v[CTL_N_BANK_INPUTS], u_st[CTL_P], rhs[CTL_P], u[CTL_K], sigma_min;
-    double factor[CTL_N_ROWS];
+    double factor[CTL_N_ROWS], gain_a[CTL_P], gain_b[CTL_P];
     int i, j, m, e, sys, clipped;
 
     /* non-finite inputs (Controller._first_non_finite) */
@@ -246,7 +368,7 @@ ControllerStatus controller_step(Controller *c, double t, const double x[CTL_NP]
         return CTL_ON_INVALID_HOLD ? CTL_HELD : CTL_BAD_INPUT;
     }
     for (i = 0; i < CTL_NP + CTL_N_REF; ++i) {
-        const double val = i < CTL_NP ? x[i] : ref[i - CTL_NP];
+        const double val = i < CTL_NP ? x_in[i] : ref[i - CTL_NP];
         if (!isfinite(val)) {
             failure->index = i;
             failure->value = val;
@@ -259,6 +381,12 @@ ControllerStatus controller_step(Controller *c, double t, const double x[CTL_NP]
         failure->value = c->t;
         return CTL_BAD_TIME;
     }
+    if (estimate) {
+        estimate_velocity(c, dt, x_in, vel0, vel1, x);
+    } else {
+        for (i = 0; i < CTL_NP; ++i)
+            x[i] = x_in[i];
+    }
 
     /* forward Euler over the elapsed period, into scratch (committed only on success) */
     for (e = 0; e < CTL_L; ++e) {
@@ -269,6 +397,9 @@ ControllerStatus controller_step(Controller *c, double t, const double x[CTL_NP]
 #endif
         c->theta_next[e] = th;
     }
+    if (c->params.g_floor > 0.0)
+        project_g_hat(c->theta_next + BANK_SYS_THETA0[1], BANK_SYS_RULES[1], c->g_diag_sign,
+                      c->params.g_floor);
     for (i = 0; i < CTL_P; ++i)
         z[i] = c->z[i] + dt * c->sign_s[i];
 
@@ -348,15 +479,25 @@ ControllerStatus controller_step(Controller *c, double t, const double x[CTL_NP]
         }
     }
 
+    /* the step's gains and its health, before anything is committed */
+    reaching_gains(&c->reaching, s, c->y_next + CTL_P + CTL_P * CTL_K, gain_a, gain_b);
+    if (step_unhealthy(c, z, u, s, err, gain_a, gain_b, sigma_min, vel0, vel1, failure))
+        return CTL_BAD_STATE;
+
     /* commit */
     memcpy(c->theta, c->theta_next, sizeof c->theta);
     memcpy(c->rate, c->rate_next, sizeof c->rate);
     memcpy(c->y, c->y_next, sizeof c->y);
+    z_integrand(s, c->phi, c->sign_s);
     for (i = 0; i < CTL_P; ++i) {
         c->z[i] = z[i];
-        c->sign_s[i] = s[i] > 0.0 ? 1.0 : (s[i] < 0.0 ? -1.0 : 0.0);
         c->s[i] = s[i];
         c->e[i] = err[i];
+        if (estimate) {
+            c->vel0[i] = vel0[i];
+            c->vel1[i] = vel1[i];
+            c->x_prev[i] = x[i];
+        }
     }
     for (j = 0; j < CTL_K; ++j)
         c->u[j] = u[j];
@@ -365,6 +506,7 @@ ControllerStatus controller_step(Controller *c, double t, const double x[CTL_NP]
     c->steps += 1.0;
     c->sigma_min = sigma_min;
     c->clipped_count = clipped;
-    reaching_gains(&c->reaching, c->s, c->y + CTL_P + CTL_P * CTL_K, c->gain_a, c->gain_b);
+    memcpy(c->gain_a, gain_a, sizeof c->gain_a);
+    memcpy(c->gain_b, gain_b, sizeof c->gain_b);
     return CTL_OK;
 }

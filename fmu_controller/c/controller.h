@@ -10,14 +10,22 @@
 #define FMU_CONTROLLER_CONTROLLER_H
 
 #include "controller_config.h"
+#include "differentiator.h"
 #include "fuzzy_bank.h"
+#include "projection.h"
 #include "reaching.h"
 
 #define CTL_PINV_RCOND 1e-6 /* controllers.PINV_RCOND */
 #define CTL_N_REF ((CTL_N + 1) * CTL_P)
 
-/* The tunable values (ControllerConfig fields; matrices row-major p x k). Unused gains of the
- * other reaching laws are ignored. */
+/* ControllerConfig.velocity: where the controller's x' comes from (n = 2 only). */
+#define CTL_VELOCITY_MEASURED 0
+#define CTL_VELOCITY_LEVANT 1
+#define CTL_VELOCITY_LOWPASS 2
+
+/* The tunable values (ControllerConfig fields; matrices row-major p x k), the options beyond
+ * the paper included. Unused gains of the other reaching laws are ignored. The doubles come
+ * first (velocity last). */
 typedef struct {
     double lam[CTL_P];
     double gamma_f[CTL_P];
@@ -30,6 +38,11 @@ typedef struct {
     double s_radius[CTL_P];
     double state_centre[CTL_NP];   /* universe centres c (0: the paper's [-r, r]) */
     double s_centre[CTL_P];
+    double phi[CTL_P];             /* boundary layer of z (0: sign(s); the sign law ignores it) */
+    double g_floor;                /* G-hat projection margin (0: off) */
+    double vel_tau;                /* time constant of the velocity low-pass (s, > 0) */
+    double diff_lipschitz;         /* L of Levant's differentiator (> 0) */
+    int velocity;                  /* CTL_VELOCITY_* */
 } ControllerParams;
 
 typedef enum {
@@ -38,8 +51,17 @@ typedef enum {
     CTL_BAD_INPUT = 2,    /* a non-finite t (index -1), x[index] or ref[index - n p] */
     CTL_BAD_TIME = 3,     /* t before the last step (value = the last step's t) */
     CTL_BAD_CONTROL = 4,  /* the control is not finite (value = sigma_min of G-hat) */
-    CTL_BAD_FIRING = 5    /* type reduction met a zero denominator */
+    CTL_BAD_FIRING = 5,   /* type reduction met a zero denominator */
+    CTL_BAD_STATE = 6     /* a learned quantity of the step would be non-finite (index: the
+                           * quantity CTL_Q_* times CTL_Q_STRIDE plus the element; value: it) */
 } ControllerStatus;
+
+/* The quantities controller_step checks before it commits a step (CTL_BAD_STATE). */
+enum {
+    CTL_Q_THETA = 0, CTL_Q_RATE, CTL_Q_Y, CTL_Q_Z, CTL_Q_U, CTL_Q_S, CTL_Q_E, CTL_Q_GAIN_A,
+    CTL_Q_GAIN_B, CTL_Q_SIGMA_MIN, CTL_Q_VEL0, CTL_Q_VEL1, CTL_Q_COUNT
+};
+#define CTL_Q_STRIDE 1000000
 
 /* What went wrong in a failed step (the state is then exactly as before the step). */
 typedef struct {
@@ -54,10 +76,15 @@ typedef struct {
     double s_weight[CTL_N][CTL_P]; /* sliding_surface_weights (eq. 7) */
     double inv_s_radius[CTL_P];
     double neg_gamma[CTL_N_ROWS];  /* -gamma per bank row: theta' = -gamma factor xi */
+    double phi[CTL_P];             /* phi (zero for the sign law) */
+    double g_diag_sign[CTL_P];     /* sign of G-hat(0)'s diagonal (the projection keeps it) */
     FuzzyBank bank;
     /* state (Controller.reset / get_state) */
     double theta[CTL_L], rate[CTL_L];
     double z[CTL_P], sign_s[CTL_P];
+    /* velocity estimator (velocity != measured): z0, z1 (Levant) or the filtered x'
+     * (low-pass, in vel1), and the last measured x */
+    double vel0[CTL_P], vel1[CTL_P], x_prev[CTL_P];
     double u[CTL_K], s[CTL_P], e[CTL_P];
     double y[CTL_N_ROWS];          /* bank outputs: F-hat, G-hat (row-major), gain systems */
     double gain_a[CTL_P], gain_b[CTL_P];
@@ -84,8 +111,12 @@ ControllerStatus controller_step(Controller *c, double t, const double x[CTL_NP]
                                  const double ref[CTL_N_REF], ControllerFailure *failure);
 
 /* controllers.pinv_apply: u = G^+ v (Moore-Penrose, singular values below
- * CTL_PINV_RCOND * sigma_max dropped) and sigma_min of G (p x k, row-major). */
+ * CTL_PINV_RCOND * sigma_max dropped) and sigma_min of G (p x k, row-major). A G with a
+ * non-finite singular value gives u = NaN and sigma_min = NaN (never a silently dropped one). */
 void pinv_apply(const double g[CTL_P * CTL_K], const double v[CTL_P], double u[CTL_K],
                 double *sigma_min);
+
+/* The name of a CTL_Q_* quantity ("theta", "gain_b", ...) for messages. */
+const char *controller_quantity_name(int quantity);
 
 #endif /* FMU_CONTROLLER_CONTROLLER_H */

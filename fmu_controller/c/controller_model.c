@@ -12,6 +12,10 @@
  *    status warning, category logStatusWarning, also on stderr; the message without the
  *    "<class> instance '<name>': " prefix, which the glue's logger adds as the instance name,
  *    as for every message of the native FMUs);
+ *  - the options beyond the paper (phi[i], g_floor, the FMI String velocity, vel_tau,
+ *    diff_lipschitz) are read and checked as fmu_slaves._option_changes does; a parameter
+ *    that fmu_controller.inert marks as without effect in the configuration and that is set
+ *    away from its start value is logged as a warning (status OK), as the Python slave does;
  *  - model_do_step reads the inputs, refuses a non-finite one (MODEL_DISCARD naming it; the
  *    learned parameters untouched), steps the controller at the (snapped) t and writes u, s, e,
  *    gain_a, gain_b, sigma_min_G and clipped_count (ControllerSlave._step).
@@ -51,26 +55,8 @@ size_t model_data_size(void)
     return sizeof(ControllerModel);
 }
 
-/* A double as Python's repr writes it (shortest text that reads back; nan, inf, -inf). */
-static void format_real(char *buf, size_t size, double x)
-{
-    int prec;
-    if (isnan(x)) {
-        snprintf(buf, size, "nan");
-        return;
-    }
-    if (isinf(x)) {
-        snprintf(buf, size, x > 0 ? "inf" : "-inf");
-        return;
-    }
-    for (prec = 1; prec <= 17; ++prec) {
-        snprintf(buf, size, "%.*g", prec, x);
-        if (strtod(buf, NULL) == x)
-            break;
-    }
-    if (strpbrk(buf, ".e") == NULL && strlen(buf) + 3 <= size)
-        strcat(buf, ".0");
-}
+/* the one formatter of reals in messages (model_common.c) */
+#define format_real model_format_real
 
 /* The FMI name of the Real variable at `index` (the generated table). */
 static const char *real_name(int index)
@@ -120,40 +106,105 @@ static int read_parameters(const ModelValues *values, int first, int count, int 
     return 0;
 }
 
-/* The second stage of the Python slave: ControllerConfig's validation (config._validate) of
- * what the slave's own checks let through; the learning rates must be > 0. */
-static int check_positive_rates(const ModelValues *v, const ControllerParams *p,
-                                const ModelLogger *logger)
+/* fmu_slaves._option_changes: phi[i] >= 0 (not for the sign law), g_floor >= 0, velocity
+ * one of config.VELOCITY_SOURCES (an FMI String), vel_tau > 0, diff_lipschitz > 0. */
+static int option_parameters(const ModelValues *v, ControllerParams *p,
+                             const ModelLogger *logger)
 {
-    struct {
-        int first, count;
-        const double *values;
-    } rates[4];
-    int n = 0, r, i;
-    char text[40];
-    rates[n].first = R_gamma_f, rates[n].count = CTL_P, rates[n++].values = p->gamma_f;
-    rates[n].first = R_gamma_g, rates[n].count = CTL_P * CTL_K, rates[n++].values = p->gamma_g;
-#if CTL_REACHING == CTL_REACHING_FUZZY_SUPER_TWISTING
-    rates[n].first = R_gamma_a, rates[n].count = CTL_P, rates[n++].values = p->gamma_a;
-    rates[n].first = R_gamma_b, rates[n].count = CTL_P, rates[n++].values = p->gamma_b;
+    static const char *const velocity_names[CTL_N_VELOCITY] = CTL_VELOCITY_NAMES;
+    const char *vel = v->string[S_velocity];
+    int i;
+#if CTL_REACHING != CTL_REACHING_SIGN
+    if (read_parameters(v, R_phi, CTL_P, NEED_NONNEGATIVE, p->phi, logger))
+        return 1;
 #endif
-    (void)v;
-    for (r = 0; r < n; ++r)
-        for (i = 0; i < rates[r].count; ++i)
-            if (!(rates[r].values[i] > 0.0)) {
-                format_real(text, sizeof text, rates[r].values[i]);
-                model_log(logger, MODEL_ERROR,
-                          "initialization failed: parameters rejected by the controller: "
-                          "parameter %s = %s is out of range: must be > 0",
-                          real_name(rates[r].first + i), text);
+    if (read_parameter(v, R_g_floor, NEED_NONNEGATIVE, &p->g_floor, logger))
+        return 1;
+    p->velocity = -1;
+    for (i = 0; i < CTL_N_VELOCITY; ++i)
+        if (strcmp(vel, velocity_names[i]) == 0)
+            p->velocity = i;
+    if (p->velocity < 0) {
+        model_log(logger, MODEL_ERROR, "initialization failed: parameter velocity = '%s' is "
+                  "out of range: must be one of %s", vel, CTL_VELOCITY_CHOICES);
+        return 1;
+    }
+    return read_parameter(v, R_vel_tau, NEED_POSITIVE, &p->vel_tau, logger) ||
+           read_parameter(v, R_diff_lipschitz, NEED_POSITIVE, &p->diff_lipschitz, logger);
+}
+
+/* ControllerConfig's validation of the options (config._validate): the projection keeps the
+ * sign of G-hat(0)'s diagonal, so it needs a non-zero one; an estimated x' needs n = 2. */
+static int check_options(const ControllerParams *p, const ModelLogger *logger)
+{
+    int i;
+    if (p->g_floor > 0.0)
+        for (i = 0; i < CTL_P; ++i)
+            if (p->g_hat0[i * CTL_K + i] == 0.0) {
+                model_log(logger, MODEL_ERROR, "initialization failed: parameters rejected "
+                          "by the controller: g_floor: a projection keeping the sign of "
+                          "G-hat's diagonal needs a non-zero diagonal of g_hat0 "
+                          "(parameter G_hat0[%d,%d] = 0.0)", i + 1, i + 1);
                 return 1;
             }
+    if (p->velocity != CTL_VELOCITY_MEASURED && CTL_N != 2) {
+        model_log(logger, MODEL_ERROR, "initialization failed: parameters rejected by the "
+                  "controller: velocity: an estimated x' needs n = 2, got n=%d", CTL_N);
+        return 1;
+    }
     return 0;
 }
 
+/* fmu_controller.inert.inert_parameters, from the tables native_config renders from it: the
+ * base set of the velocity source plus, per output whose integral gain (gamma_a or alpha) is
+ * zero, what that adds. Every inert Real parameter set away from its start value is logged as
+ * a warning (ControllerSlave._warn_inert); the status stays OK. */
+static void warn_inert(const ModelValues *v, const ControllerParams *p,
+                       const ModelLogger *logger)
+{
+#if CTL_N_INERT > 0
+    static const char *const names[CTL_N_INERT] = CTL_INERT_NAMES;
+    static const unsigned char base[CTL_N_VELOCITY][CTL_N_INERT] = CTL_INERT_BASE;
+    static const unsigned char if_zero[CTL_N_VELOCITY][CTL_P][CTL_N_INERT] = CTL_INERT_IF_ZERO;
+    unsigned char inert[CTL_N_INERT];
+    char text[40];
+    int i, j, k;
+    for (j = 0; j < CTL_N_INERT; ++j)
+        inert[j] = base[p->velocity][j];
+    for (i = 0; i < CTL_P; ++i) {
+#if CTL_INTEGRAL_GAIN == 1
+        const int zero = p->gamma_a[i] == 0.0;
+#elif CTL_INTEGRAL_GAIN == 2
+        const int zero = p->alpha[i] == 0.0;
+#else
+        const int zero = 0;
+#endif
+        for (j = 0; j < CTL_N_INERT; ++j)
+            inert[j] = inert[j] || (zero && if_zero[p->velocity][i][j]);
+    }
+    for (k = 0; k < MODEL_N_VARIABLES; ++k) {
+        const ModelVariable *var = &MODEL_VARIABLES[k];
+        if (var->type != MODEL_REAL || var->causality != MODEL_PARAMETER ||
+            v->real[var->index] == MODEL_REAL_START[var->index])
+            continue;
+        for (j = 0; j < CTL_N_INERT; ++j)
+            if (inert[j] && strcmp(var->name, names[j]) == 0) {
+                format_real(text, sizeof text, v->real[var->index]);
+                model_warn(logger, "parameter %s = %s has no effect in this configuration "
+                           "(fmu_controller.inert); it is ignored", var->name, text);
+            }
+    }
+#else
+    (void)v;
+    (void)p;
+    (void)logger;
+#endif
+}
+
 /* ControllerSlave._config_from_parameters (lambda > 0, gamma_f, gamma_g, gamma_a, gamma_b,
- * alpha, beta, mu >= 0, G_hat0 finite, universe radii > 0, in this order), then the
- * ControllerConfig validation (the learning rates > 0). */
+ * alpha, beta, mu >= 0, G_hat0 finite, the options, universe radii > 0, in this order), then
+ * the ControllerConfig validation of the options; a zero learning rate means "do not adapt",
+ * as in ControllerConfig's validation. */
 static int parameters_from_values(const ModelValues *v, ControllerParams *p,
                                   const ModelLogger *logger)
 {
@@ -175,7 +226,8 @@ static int parameters_from_values(const ModelValues *v, ControllerParams *p,
     if (read_parameters(v, R_mu, CTL_P, NEED_NONNEGATIVE, p->mu, logger))
         return 1;
 #endif
-    if (read_parameters(v, R_G_hat0, CTL_P * CTL_K, NEED_FINITE, p->g_hat0, logger))
+    if (read_parameters(v, R_G_hat0, CTL_P * CTL_K, NEED_FINITE, p->g_hat0, logger) ||
+        option_parameters(v, p, logger))
         return 1;
 #if CTL_RANGES_ARM
     {
@@ -207,7 +259,7 @@ static int parameters_from_values(const ModelValues *v, ControllerParams *p,
 #endif
     if (read_parameters(v, R_s_centre, CTL_P, NEED_FINITE, p->s_centre, logger))
         return 1;
-    return check_positive_rates(v, p, logger);
+    return check_options(p, logger);
 }
 
 /* ControllerSlave._initialize: the controller from the parameters (outputs keep their start
@@ -220,6 +272,7 @@ ModelStatus model_initialize(void *data, ModelValues *values, double start_time,
     if (read_parameter(values, R_sample_period, NEED_POSITIVE, &m->sample_period, logger) ||
         parameters_from_values(values, &params, logger))
         return MODEL_ERROR;
+    warn_inert(values, &params, logger);
     controller_init(&m->ctl, &params);
     m->t0 = start_time;
     m->h0 = 0.0;
@@ -252,6 +305,11 @@ static double grid_time(ControllerModel *m, double t, double h)
     return model_grid_time(t, m->t0, m->h0);
 }
 
+static ModelStatus refuse_unhealthy_step(const ControllerModel *m,
+                                         const ControllerFailure *failure, double t, double tg,
+                                         const double x[CTL_NP], const double ref[CTL_N_REF],
+                                         const ModelLogger *logger);
+
 /* ControllerSlave._step */
 ModelStatus model_do_step(void *data, ModelValues *values, double t, double h,
                           double host_h, const ModelLogger *logger)
@@ -280,7 +338,9 @@ ModelStatus model_do_step(void *data, ModelValues *values, double t, double h,
     check_period(m, host_h, logger);
     tg = grid_time(m, t, h);
     st = controller_step(c, tg, x, ref, &failure);
-    format_real(a, sizeof a, t);
+    if (st != CTL_OK) /* the messages' time, formatted only for a message (it costs more than
+                       * the step) */
+        format_real(a, sizeof a, t);
     switch (st) {
     case CTL_OK:
         break;
@@ -290,11 +350,12 @@ ModelStatus model_do_step(void *data, ModelValues *values, double t, double h,
         model_log(logger, MODEL_DISCARD, "t = %s: controller step failed: t: expected t >= %s "
                   "(the last step), got %s", a, b, g);
         return MODEL_DISCARD;
-    case CTL_BAD_CONTROL:
-        format_real(b, sizeof b, failure.value);
-        model_log(logger, MODEL_DISCARD, "t = %s: controller step failed: u: the control %s "
-                  "is not finite; G-hat sigma_min = %s", a, U_NAMES[failure.index], b);
-        return MODEL_DISCARD;
+    case CTL_BAD_CONTROL: /* named with the input that drove it (issue 21) */
+        failure.index = CTL_Q_U * CTL_Q_STRIDE + failure.index;
+        failure.value = NAN;
+        return refuse_unhealthy_step(m, &failure, t, tg, x, ref, logger);
+    case CTL_BAD_STATE:
+        return refuse_unhealthy_step(m, &failure, t, tg, x, ref, logger);
     case CTL_BAD_FIRING:
         model_log(logger, MODEL_DISCARD, "t = %s: controller step failed: type reduction met "
                   "a zero firing sum", a);
@@ -314,5 +375,198 @@ ModelStatus model_do_step(void *data, ModelValues *values, double t, double h,
     }
     values->real[R_sigma_min_G] = c->sigma_min;
     values->integer[I_clipped_count] = c->clipped_count;
+    return MODEL_OK;
+}
+
+/* ---- health and state validation (issue 21: an OK step is healthy, a state is a state of
+ * this FMU or it is refused) ------------------------------------------------------------ */
+
+/* A step whose learned quantities would leave the finite numbers (CTL_BAD_STATE): discarded
+ * before anything is committed, naming the quantity, the largest input and the elapsed time
+ * that drove it there. */
+static ModelStatus refuse_unhealthy_step(const ControllerModel *m,
+                                         const ControllerFailure *failure, double t, double tg,
+                                         const double x[CTL_NP], const double ref[CTL_N_REF],
+                                         const ModelLogger *logger)
+{
+    char a[40], b[40], c[40], d[40];
+    const int quantity = failure->index / CTL_Q_STRIDE, element = failure->index % CTL_Q_STRIDE;
+    int i, big = 0;
+    double big_val = x[0];
+    for (i = 1; i < CTL_NP + CTL_N_REF; ++i) {
+        const double v = i < CTL_NP ? x[i] : ref[i - CTL_NP];
+        if (fabs(v) > fabs(big_val)) {
+            big = i;
+            big_val = v;
+        }
+    }
+    format_real(a, sizeof a, t);
+    format_real(b, sizeof b, failure->value);
+    format_real(c, sizeof c, big_val);
+    format_real(d, sizeof d, m->ctl.has_t ? tg - m->ctl.t : 0.0);
+    model_log(logger, MODEL_DISCARD,
+              "t = %s: step refused: %s[%d] of the controller would be %s (largest input %s = "
+              "%s, elapsed time since the last step %s s); the state is kept as before the step",
+              a, controller_quantity_name(quantity), element + 1, b,
+              big < CTL_NP ? X_NAMES[big] : REF_NAMES[big - CTL_NP], c, d);
+    return MODEL_DISCARD;
+}
+
+/* "state refused: FIELD = VALUE ..." */
+static ModelStatus bad_field(const ModelLogger *logger, const char *field, int element,
+                             double value, const char *why)
+{
+    char text[40];
+    format_real(text, sizeof text, value);
+    if (element >= 0)
+        model_log(logger, MODEL_ERROR, "state refused: %s[%d] = %s %s", field, element + 1,
+                  text, why);
+    else
+        model_log(logger, MODEL_ERROR, "state refused: %s = %s %s", field, text, why);
+    return MODEL_ERROR;
+}
+
+/* every a[i] finite (and, with bound > 0, |a[i]| <= bound) */
+static int check_finite_array(const ModelLogger *logger, const char *field, const double *a,
+                              int n, double bound)
+{
+    int i;
+    for (i = 0; i < n; ++i) {
+        if (!isfinite(a[i])) {
+            bad_field(logger, field, i, a[i], "is not finite");
+            return 1;
+        }
+        if (bound > 0.0 && fabs(a[i]) > bound) {
+            bad_field(logger, field, i, a[i], "is beyond its bound");
+            return 1;
+        }
+    }
+    return 0;
+}
+
+static int same_bits(const void *a, const void *b, size_t n) { return memcmp(a, b, n) == 0; }
+
+/* The learned state of a controller (Controller.get_state): finite, within its bounds, and
+ * consistent with its own structure `fresh` (the controller its parameters build). */
+static int check_learned(const Controller *c, const Controller *fresh, const ModelLogger *logger)
+{
+    double ga[CTL_P], gb[CTL_P], zero[CTL_P], utmp[CTL_K], smin;
+    int i, uses = 0;
+#if CTL_HAS_THETA_BOUND
+    const double bound = CTL_THETA_BOUND;
+#else
+    const double bound = 0.0;
+#endif
+    if (check_finite_array(logger, "theta", c->theta, CTL_L, bound)
+        || check_finite_array(logger, "rate", c->rate, CTL_L, 0.0)
+        || check_finite_array(logger, "z", c->z, CTL_P, 0.0)
+        || check_finite_array(logger, "u", c->u, CTL_K, 0.0)
+        || check_finite_array(logger, "s", c->s, CTL_P, 0.0)
+        || check_finite_array(logger, "e", c->e, CTL_P, 0.0)
+        || check_finite_array(logger, "y", c->y, CTL_N_ROWS, 0.0)
+        || check_finite_array(logger, "gain_a", c->gain_a, CTL_P, 0.0)
+        || check_finite_array(logger, "gain_b", c->gain_b, CTL_P, 0.0)
+        || check_finite_array(logger, "velocity estimate z0", c->vel0, CTL_P, 0.0)
+        || check_finite_array(logger, "velocity estimate x'", c->vel1, CTL_P, 0.0)
+        || check_finite_array(logger, "last measured x", c->x_prev, CTL_P, 0.0))
+        return 1;
+    for (i = 0; i < CTL_P; ++i)
+        if (!(c->sign_s[i] == -1.0 || c->sign_s[i] == 0.0 || c->sign_s[i] == 1.0))
+            return bad_field(logger, "sign(s)", i, c->sign_s[i], "is not -1, 0 or 1") != 0;
+    if (!isfinite(c->t)) return bad_field(logger, "controller t", -1, c->t, "is not finite") != 0;
+    if (c->has_t != 0 && c->has_t != 1)
+        return bad_field(logger, "controller has_t", -1, c->has_t, "is not 0 or 1") != 0;
+    if (!(isfinite(c->steps) && c->steps >= 0.0 && c->steps == floor(c->steps)))
+        return bad_field(logger, "controller steps", -1, c->steps, "is not a count") != 0;
+    for (i = 0; i < CTL_N_BANK_INPUTS; ++i) uses += fresh->bank.uses[i];
+    if (c->clipped_count < 0 || c->clipped_count > uses)
+        return bad_field(logger, "clipped_count", -1, c->clipped_count,
+                         "is out of range") != 0;
+    if (c->bank.has_mask != 0 && c->bank.has_mask != 1)
+        return bad_field(logger, "KM warm start flag", -1, c->bank.has_mask, "is not 0 or 1") != 0;
+    for (i = 0; i < 2 * CTL_L; ++i)
+        if (c->bank.mask[i] > 1)
+            return bad_field(logger, "KM warm start mask", i, c->bank.mask[i], "is not 0 or 1") != 0;
+    if (!c->has_t) { /* no step yet: exactly the freshly built controller */
+        if (!same_bits(c->theta, fresh->theta, sizeof c->theta)
+            || !same_bits(c->rate, fresh->rate, sizeof c->rate) || c->steps != 0.0
+            || !same_bits(c->y, fresh->y, sizeof c->y) || c->sigma_min != fresh->sigma_min) {
+            model_log(logger, MODEL_ERROR, "state refused: a controller without a step differs "
+                      "from the one its parameters build (theta, rate, y or sigma_min)");
+            return 1;
+        }
+    }
+    /* the published gains and sigma_min are those of the state's s and G-hat */
+    reaching_gains(&fresh->reaching, c->s, c->y + CTL_P + CTL_P * CTL_K, ga, gb);
+    if (!same_bits(ga, c->gain_a, sizeof ga) || !same_bits(gb, c->gain_b, sizeof gb)) {
+        model_log(logger, MODEL_ERROR, "state refused: gain_a/gain_b differ from the gains of "
+                  "the state's s and gain systems");
+        return 1;
+    }
+    for (i = 0; i < CTL_P; ++i) zero[i] = 0.0;
+    if (c->has_t) {
+        pinv_apply(c->y + CTL_P, zero, utmp, &smin);
+        if (!(smin == c->sigma_min))
+            return bad_field(logger, "sigma_min_G", -1, c->sigma_min,
+                             "is not the smallest singular value of the state's G-hat") != 0;
+    }
+    return 0;
+}
+
+/* model.h: the controller FMU's part of a state. The structure (lambda, rates, gains,
+ * universes and centres, the fuzzy partitions, theta0, the sliding-surface weights) must be
+ * bit for bit what model_initialize builds from the state's parameters (which pass its
+ * checks); the learned quantities finite, in their bounds and consistent with it; the
+ * outputs those of the controller. */
+ModelStatus model_validate_state(const void *data, const ModelValues *values, int initialized,
+                                 const ModelLogger *logger)
+{
+    const ControllerModel *m = (const ControllerModel *)data;
+    const Controller *c = &m->ctl;
+    ControllerModel fresh;
+    int k;
+    if (!initialized)
+        return model_state_block_zero(data, sizeof(ControllerModel), "a controller", logger);
+    if (!isfinite(m->t0)) return bad_field(logger, "start time", -1, m->t0, "is not finite");
+    if (!(isfinite(m->h0) && m->h0 >= 0.0))
+        return bad_field(logger, "first step size", -1, m->h0, "is not finite and >= 0");
+    if (m->period_warned != 0 && m->period_warned != 1)
+        return bad_field(logger, "period warning flag", -1, m->period_warned, "is not 0 or 1");
+    /* the structure: rebuilt from the state's own parameters by model_initialize */
+    if (model_state_rebuild(&fresh, sizeof fresh, values, m->t0, logger) != MODEL_OK)
+        return MODEL_ERROR;
+    if (!(m->sample_period == fresh.sample_period))
+        return bad_field(logger, "sample_period (built)", -1, m->sample_period,
+                         "differs from the parameter sample_period");
+    if (!same_bits(c, &fresh.ctl, offsetof(Controller, bank))
+        || !same_bits(c->bank.part, fresh.ctl.bank.part, sizeof c->bank.part)
+        || !same_bits(c->bank.uses, fresh.ctl.bank.uses, sizeof c->bank.uses)
+        || !same_bits(c->bank.theta0, fresh.ctl.bank.theta0, sizeof c->bank.theta0)) {
+        model_log(logger, MODEL_ERROR, "state refused: the controller's structure (lambda, "
+                  "rates, gains, universes, fuzzy partitions, theta0) is not the one its "
+                  "parameters build");
+        return MODEL_ERROR;
+    }
+    if (check_learned(c, &fresh.ctl, logger)) return MODEL_ERROR;
+    if (c->has_t) { /* the outputs are the controller's */
+        for (k = 0; k < CTL_K; ++k)
+            if (!(values->real[U_INDEX[k]] == c->u[k]))
+                return bad_field(logger, U_NAMES[k], -1, values->real[U_INDEX[k]],
+                                 "differs from the controller's u");
+        for (k = 0; k < CTL_P; ++k)
+            if (!(values->real[R_s + k] == c->s[k] && values->real[R_e + k] == c->e[k]
+                  && values->real[R_gain_a + k] == c->gain_a[k]
+                  && values->real[R_gain_b + k] == c->gain_b[k])) {
+                model_log(logger, MODEL_ERROR, "state refused: the outputs s, e, gain_a, "
+                          "gain_b [%d] differ from the controller's", k + 1);
+                return MODEL_ERROR;
+            }
+        if (!(values->real[R_sigma_min_G] == c->sigma_min)
+            || values->integer[I_clipped_count] != c->clipped_count) {
+            model_log(logger, MODEL_ERROR, "state refused: the outputs sigma_min_G and "
+                      "clipped_count differ from the controller's");
+            return MODEL_ERROR;
+        }
+    }
     return MODEL_OK;
 }

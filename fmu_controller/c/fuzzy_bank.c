@@ -66,7 +66,7 @@ int bank_evaluate(FuzzyBank *bank, const double v[CTL_N_BANK_INPUTS],
                   int *n_clipped)
 {
     double w_lower[CTL_N_FIRE], w_upper[CTL_N_FIRE];
-    double work[2 * CTL_MAX_RULES];
+    double work[4 * CTL_MAX_RULES];
     int s, r, j, clipped = 0, status = 0;
     double gl[CTL_N_BANK_INPUTS][CTL_N_SETS], gu[CTL_N_BANK_INPUTS][CTL_N_SETS];
     /* FuzzyBank.firing: clip every input to its universe (counted once per entry reading

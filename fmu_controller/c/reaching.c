@@ -3,13 +3,26 @@
 
 #include <math.h>
 
-#if CTL_REACHING != CTL_REACHING_FUZZY_SUPER_TWISTING
 /* reaching._sign */
 static double sign_of(double v)
 {
     return v > 0.0 ? 1.0 : (v < 0.0 ? -1.0 : 0.0);
 }
-#endif
+
+/* reaching.z_integrand */
+void z_integrand(const double s[CTL_P], const double phi[CTL_P], double out[CTL_P])
+{
+    int i;
+    for (i = 0; i < CTL_P; ++i) {
+        if (phi[i] == 0.0) {
+            out[i] = sign_of(s[i]);
+        } else {
+            const double r = s[i] / phi[i];
+            const double lo = r < -1.0 ? -1.0 : r; /* max(r, -1.0) */
+            out[i] = lo > 1.0 ? 1.0 : lo;          /* min(., 1.0) */
+        }
+    }
+}
 
 /* FuzzySuperTwisting.evaluate (eqs 21, 24): u_a = (xi_a . theta_a) z, u_b = (xi_b . theta_b)
  * |s|^0.5; factors s_adapt z (theta_a) and s_adapt |s|^0.5 (theta_b).

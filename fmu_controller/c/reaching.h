@@ -14,6 +14,11 @@ typedef struct {
     double alpha[CTL_P], beta[CTL_P], mu[CTL_P];
 } ReachingGains;
 
+/* reaching.z_integrand: what z_i integrates, sign(s_i) (phi_i = 0, as published) or the
+ * boundary layer sat(s_i / phi_i) = min(max(s_i / phi_i, -1), 1) (phi_i > 0, beyond the
+ * paper). */
+void z_integrand(const double s[CTL_P], const double phi[CTL_P], double out[CTL_P]);
+
 /* ReachingLaw.evaluate: u_st (p values) and the factors of the law's adaptation
  * (theta' = -gamma * factor * xi; 2 p values for the fuzzy super-twisting law, none otherwise)
  * at s, z, the outputs y_gain of the law's fuzzy systems (a[1..p], b[1..p]) and s_adapt. */

@@ -18,14 +18,21 @@ double tr_pairwise_sum(const double *a, int n)
         return res;
     }
     if (n <= 128) {
-        double r[8], res;
-        int i, j;
-        for (j = 0; j < 8; ++j)
-            r[j] = a[j];
-        for (i = 8; i < n - (n % 8); i += 8)
-            for (j = 0; j < 8; ++j)
-                r[j] += a[i + j];
-        res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]));
+        /* the 8 accumulators r[0..7] as scalars (kept in registers) */
+        double r0 = a[0], r1 = a[1], r2 = a[2], r3 = a[3];
+        double r4 = a[4], r5 = a[5], r6 = a[6], r7 = a[7], res;
+        int i;
+        for (i = 8; i < n - (n % 8); i += 8) {
+            r0 += a[i];
+            r1 += a[i + 1];
+            r2 += a[i + 2];
+            r3 += a[i + 3];
+            r4 += a[i + 4];
+            r5 += a[i + 5];
+            r6 += a[i + 6];
+            r7 += a[i + 7];
+        }
+        res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7));
         for (; i < n; ++i)
             res += a[i];
         return res;
@@ -73,24 +80,63 @@ static double km_end(const double *below, const double *above, const double *the
     return y;
 }
 
-/* FuzzyBank._km, one row (eqs 3, 4: y_l = theta . xi_l, y_r = theta . xi_r; eq. 6:
- * xi = (xi_l + xi_r) / 2). The passes of each end are independent of the other rows and
- * ends, so the per-row loop gives numpy's global loop's values exactly. */
-int tr_km_row(const double *w_lower, const double *w_upper, const double *theta, int m,
-              unsigned char *mask, int warm, int max_iter, double *y, double *xi,
-              double *work)
+/* The largest |theta[j]| of a row (np.maximum.reduceat(np.abs(theta))). */
+static double abs_max(const double *theta, int m)
 {
-    double amax = 0.0, tol, y_l, y_r, den_l, den_r, half;
-    double *ww = work, *tw = work + m;
+    double amax = 0.0;
     int j;
     for (j = 0; j < m; ++j) {
         const double a = fabs(theta[j]);
         if (a > amax)
             amax = a;
     }
-    tol = (TR_TIE_ULPS * DBL_EPSILON) * amax;
+    return amax;
+}
+
+/* The first KM pass of both ends at once from the switch flags `mask` (plane 0 left, plane 1
+ * right: km_end's first iteration for each): the selected firings ww (left in ww[0..m),
+ * right in ww[m..2m)), their sums den[2] and the end values y[2]. Returns the row's max
+ * |theta| (a warm start needs the tie tolerance only after this pass). */
+static double km_first_pass(const double *w_lower, const double *w_upper,
+                            const double *theta, int m, const unsigned char *mask, double *ww,
+                            double *tw, double den[2], double y[2])
+{
+    double a_max = 0.0;
+    int j;
+    for (j = 0; j < m; ++j) {
+        const double t = theta[j], lo = w_lower[j], up = w_upper[j];
+        const double wl = mask[j] ? up : lo, wr = mask[m + j] ? lo : up;
+        const double a = fabs(t);
+        a_max = a > a_max ? a : a_max;
+        ww[j] = wl;
+        ww[m + j] = wr;
+        tw[j] = t * wl;
+        tw[m + j] = t * wr;
+    }
+    den[0] = tr_reduceat_sum(ww, m);
+    den[1] = tr_reduceat_sum(ww + m, m);
+    y[0] = tr_reduceat_sum(tw, m) / den[0];
+    y[1] = tr_reduceat_sum(tw + m, m) / den[1];
+    return a_max;
+}
+
+/* FuzzyBank._km, one row (eqs 3, 4: y_l = theta . xi_l, y_r = theta . xi_r; eq. 6:
+ * xi = (xi_l + xi_r) / 2). The passes of each end are independent of the other rows and
+ * ends, so the per-row loop gives numpy's global loop's values exactly. Both ends make their
+ * first pass together (km_first_pass); the switch test of that pass also forms xi, which is
+ * final when neither end's flags changed (the warm start's usual case); an end whose flags
+ * changed goes on in km_end. */
+int tr_km_row(const double *w_lower, const double *w_upper, const double *theta, int m,
+              unsigned char *mask, int warm, int max_iter, double *y, double *xi,
+              double *work)
+{
+    double amax, tol, thr_l, thr_r, den[2], ye[2], half_l, half_r;
+    double *ww = work, *tw = work + 2 * m;
+    int j, changed_l = 0, changed_r = 0;
     if (!warm) {
         double y0, thr;
+        amax = abs_max(theta, m);
+        tol = (TR_TIE_ULPS * DBL_EPSILON) * amax;
         for (j = 0; j < m; ++j) {
             ww[j] = w_lower[j] + w_upper[j];
             tw[j] = theta[j] * ww[j];
@@ -99,21 +145,40 @@ int tr_km_row(const double *w_lower, const double *w_upper, const double *theta,
         thr = y0 + tol;
         for (j = 0; j < m; ++j)
             mask[j] = mask[m + j] = (unsigned char)(theta[j] <= thr);
+        (void)km_first_pass(w_lower, w_upper, theta, m, mask, ww, tw, den, ye);
+    } else {
+        amax = km_first_pass(w_lower, w_upper, theta, m, mask, ww, tw, den, ye);
+        tol = (TR_TIE_ULPS * DBL_EPSILON) * amax;
     }
-    /* plane 0, left end: upper firing below the switch, lower above. xi_l = ww / den is
-     * taken as ww * (1 / den) (at most an ulp from numpy's quotient; one division per row
-     * instead of one per rule), and 0.5 (a + b) as 0.5 a + 0.5 b (exact). */
-    y_l = km_end(w_upper, w_lower, theta, m, tol, mask, max_iter, ww, tw, &den_l);
-    half = 0.5 * (1.0 / den_l);
-    for (j = 0; j < m; ++j)
-        xi[j] = ww[j] * half;
-    /* plane 1, right end: lower firing below the switch, upper above */
-    y_r = km_end(w_lower, w_upper, theta, m, tol, mask + m, max_iter, ww, tw, &den_r);
-    half = 0.5 * (1.0 / den_r);
-    for (j = 0; j < m; ++j)
-        xi[j] += ww[j] * half;
-    *y = 0.5 * (y_l + y_r);
-    return (den_l == 0.0 || den_r == 0.0) ? -1 : 0;
+    /* the switch test of the first pass; xi_l = ww / den is taken as ww * (1 / den) (at most
+     * an ulp from numpy's quotient; one division per row instead of one per rule), and
+     * 0.5 (a + b) as 0.5 a + 0.5 b (exact) */
+    thr_l = ye[0] + tol;
+    thr_r = ye[1] + tol;
+    half_l = 0.5 * (1.0 / den[0]);
+    half_r = 0.5 * (1.0 / den[1]);
+    for (j = 0; j < m; ++j) {
+        const unsigned char nl = (unsigned char)(theta[j] <= thr_l);
+        const unsigned char nr = (unsigned char)(theta[j] <= thr_r);
+        changed_l |= nl != mask[j];
+        changed_r |= nr != mask[m + j];
+        mask[j] = nl;
+        mask[m + j] = nr;
+        xi[j] = ww[j] * half_l + ww[m + j] * half_r;
+    }
+    if (changed_l || changed_r) { /* the ends that moved go on from their new flags */
+        if (changed_l && max_iter > 1)
+            ye[0] = km_end(w_upper, w_lower, theta, m, tol, mask, max_iter - 1, ww, tw, &den[0]);
+        if (changed_r && max_iter > 1)
+            ye[1] = km_end(w_lower, w_upper, theta, m, tol, mask + m, max_iter - 1, ww + m,
+                           tw + m, &den[1]);
+        half_l = 0.5 * (1.0 / den[0]);
+        half_r = 0.5 * (1.0 / den[1]);
+        for (j = 0; j < m; ++j)
+            xi[j] = ww[j] * half_l + ww[m + j] * half_r;
+    }
+    *y = 0.5 * (ye[0] + ye[1]);
+    return (den[0] == 0.0 || den[1] == 0.0) ? -1 : 0;
 }
 
 /* numpy's sum over the last axis of the bank's padded (R, M_max) layout: the row, then zeros

@@ -30,7 +30,7 @@ double tr_reduceat_sum(const double *a, int n);
  * firing where theta <= y -, plane 1 the right end - lower firing where theta <= y) when `warm`
  * is nonzero, else from the mid-firing estimate. At most max_iter passes. On return `mask`
  * holds the converged switch flags, *y = (y_l + y_r) / 2 and xi = (xi_l + xi_r) / 2.
- * `work` holds 2 m doubles. Returns 0, or -1 when a zero denominator turned up (the bank's
+ * `work` holds 4 m doubles. Returns 0, or -1 when a zero denominator turned up (the bank's
  * general path; unreachable with the build-time firing bound of native_config.py). */
 int tr_km_row(const double *w_lower, const double *w_upper, const double *theta, int m,
               unsigned char *mask, int warm, int max_iter, double *y, double *xi,

@@ -316,6 +316,36 @@ void fmu_snap_interval(FmuInstance *inst, double t, double h, double *ts, double
     }
 }
 
+/* The index of the first Real output that is not finite (-1: none). */
+static int first_bad_output(const ModelValues *v)
+{
+    int i;
+    for (i = 0; i < MODEL_N_VARIABLES; i++) {
+        const ModelVariable *var = &MODEL_VARIABLES[i];
+        if (var->type == MODEL_REAL && var->causality == MODEL_OUTPUT
+            && !isfinite(v->real[var->index]))
+            return i;
+    }
+    return -1;
+}
+
+/* The glue's backstop of "OK means healthy" (each model checks its own quantities where it
+ * computes them): a step that leaves a Real output non-finite is discarded, latched. */
+static int unhealthy_outputs(FmuInstance *inst, double t)
+{
+    const int i = first_bad_output(&inst->values);
+    char a[40], b[40];
+    if (i < 0) return 0;
+    model_format_real(a, sizeof a, t);
+    model_format_real(b, sizeof b, inst->values.real[MODEL_VARIABLES[i].index]);
+    inst->capture = 1;
+    fmu_log(inst, MODEL_DISCARD, "t = %s: output %s = %s is not finite; the step is refused",
+            a, MODEL_VARIABLES[i].name, b);
+    inst->capture = 0;
+    inst->g.failed = 1;
+    return 1;
+}
+
 ModelStatus fmu_do_step(FmuInstance *inst, const char *fn, double t, double h)
 {
     ModelLogger logger;
@@ -341,6 +371,12 @@ ModelStatus fmu_do_step(FmuInstance *inst, const char *fn, double t, double h)
                 h);
         return MODEL_ERROR;
     }
+    if (!isfinite(t + h)) {
+        fmu_log(inst, MODEL_ERROR,
+                "%s: currentCommunicationPoint + communicationStepSize = %.17g + %.17g = %.17g "
+                "is not finite", fn, t, h, t + h);
+        return MODEL_ERROR;
+    }
     fmu_snap_interval(inst, t, h, &ts, &hs);
     logger.log = model_sink;
     logger.env = inst;
@@ -357,6 +393,7 @@ ModelStatus fmu_do_step(FmuInstance *inst, const char *fn, double t, double h)
         inst->g.phase = FMU_ERROR;
         return st;
     }
+    if (unhealthy_outputs(inst, t)) return MODEL_DISCARD;
     inst->g.time = ts + hs;
     return st;
 }
@@ -468,10 +505,10 @@ ModelStatus fmu_check_set(FmuInstance *inst, const char *fn, ModelType type,
     }
     for (i = 0; i < nvr; i++) {
         const ModelVariable *var = fmu_variable(vr[i]);
-        if (!fmu_settable_now(inst, var)) {
-            fmu_log(inst, MODEL_WARNING, "%s: parameter %s is fixed; setting it after "
-                    "initialization is ignored", fn, var->name);
-            st = MODEL_WARNING;
+        if (!fmu_settable_now(inst, var)) { /* as the pythonfmu FMUs: nothing is written */
+            fmu_log(inst, MODEL_ERROR, "%s: parameter %s is fixed; setting it after "
+                    "initialization is not allowed; nothing was written", fn, var->name);
+            return MODEL_ERROR;
         }
     }
     return st;
@@ -586,6 +623,60 @@ ModelStatus fmu_get_state(FmuInstance *inst, const char *fn, void **state)
     return MODEL_OK;
 }
 
+/* A state is a state of this FMU or it is refused (issue 21): the glue part (life-cycle
+ * fields in range, times finite, every Real parameter and output finite, every Boolean 0 or
+ * 1, strings terminated) and the model part (model_validate_state: the structure is what the
+ * state's parameters build, the learned values finite and in range). The FNV checksum of a
+ * serialized state protects against corruption; this protects against forgery. */
+static ModelStatus validate_state(FmuInstance *inst, const char *fn, const FmuGlueState *g,
+                                  const ModelValues *values, const void *data)
+{
+    ModelLogger logger;
+    int i;
+    char a[40];
+    if (g->phase < FMU_INSTANTIATED || g->phase > FMU_TERMINATED || (g->failed != 0 && g->failed != 1)
+        || (g->outputs_stale != 0 && g->outputs_stale != 1) || g->pad_ != 0
+        || !isfinite(g->start_time) || !isfinite(g->time)
+        || !(isfinite(g->grid_step) && g->grid_step >= 0.0)
+        || memchr(g->failure, '\0', FMU_FAILURE_CAPACITY) == NULL) {
+        fmu_log(inst, MODEL_ERROR, "%s: the state holds an invalid life-cycle state", fn);
+        return MODEL_ERROR;
+    }
+    for (i = 0; i < MODEL_N_VARIABLES; i++) {
+        const ModelVariable *var = &MODEL_VARIABLES[i];
+        if (var->type == MODEL_REAL && g->phase >= FMU_STEP_COMPLETE
+            && ((var->causality == MODEL_OUTPUT && !g->failed) /* after a discard the
+                                                                 * outputs are undefined */
+                || var->causality == MODEL_PARAMETER)
+            && !isfinite(values->real[var->index])) {
+            model_format_real(a, sizeof a, values->real[var->index]);
+            fmu_log(inst, MODEL_ERROR, "%s: state refused: %s %s = %s is not finite", fn,
+                    var->causality == MODEL_OUTPUT ? "output" : "parameter", var->name, a);
+            return MODEL_ERROR;
+        }
+        if (var->type == MODEL_BOOLEAN && values->boolean[var->index] != 0
+            && values->boolean[var->index] != 1) {
+            fmu_log(inst, MODEL_ERROR, "%s: state refused: Boolean %s = %d is not 0 or 1", fn,
+                    var->name, values->boolean[var->index]);
+            return MODEL_ERROR;
+        }
+    }
+    for (i = 0; i < MODEL_N_STRING; i++)
+        if (memchr(values->string[i], '\0', MODEL_STRING_CAPACITY) == NULL) {
+            fmu_log(inst, MODEL_ERROR, "%s: state refused: a String value is not terminated",
+                    fn);
+            return MODEL_ERROR;
+        }
+    logger.log = model_sink;
+    logger.env = inst;
+    if (model_validate_state(data, values, g->phase >= FMU_STEP_COMPLETE, &logger) != MODEL_OK) {
+        fmu_log(inst, MODEL_ERROR, "%s: the state is not a state of this FMU (see the message "
+                "above); nothing was changed", fn);
+        return MODEL_ERROR;
+    }
+    return MODEL_OK;
+}
+
 ModelStatus fmu_set_state(FmuInstance *inst, const char *fn, void *state)
 {
     FmuStateBlock *s = own_block(inst, state);
@@ -594,6 +685,7 @@ ModelStatus fmu_set_state(FmuInstance *inst, const char *fn, void *state)
                                         | FMU_MASK(FMU_STEP_COMPLETE) | FMU_MASK(FMU_TERMINATED))
         != MODEL_OK)
         return MODEL_ERROR;
+    if (validate_state(inst, fn, &s->g, &s->values, s->data) != MODEL_OK) return MODEL_ERROR;
     memcpy(&inst->g, &s->g, sizeof inst->g);
     memcpy(&inst->values, &s->values, sizeof inst->values);
     memcpy(inst->data, s->data, inst->data_size);
@@ -697,7 +789,8 @@ ModelStatus fmu_deserialize(FmuInstance *inst, const char *fn, const unsigned ch
     ModelValues values;
     FmuStateBlock *s;
     const unsigned char *p;
-    int i;
+    void *model;
+    ModelStatus valid;
     if (state == NULL) {
         fmu_log(inst, MODEL_ERROR, "%s: the FMUstate pointer is NULL", fn);
         return MODEL_ERROR;
@@ -728,18 +821,21 @@ ModelStatus fmu_deserialize(FmuInstance *inst, const char *fn, const unsigned ch
     p = in + FMU_HEADER_SIZE;
     memcpy(&g, p, sizeof g);
     memcpy(&values, p + sizeof g, sizeof values);
-    if (g.phase < FMU_INSTANTIATED || g.phase > FMU_TERMINATED || (g.failed != 0 && g.failed != 1)
-        || !isfinite(g.start_time) || !isfinite(g.time) || !isfinite(g.grid_step)) {
-        fmu_log(inst, MODEL_ERROR, "%s: the serialized state holds an invalid life-cycle state",
-                fn);
+    model = inst->allocate(inst->alloc_env, inst->data_size > 0 ? inst->data_size : 1, 1);
+    if (model == NULL) {
+        fmu_log(inst, MODEL_ERROR, "%s: out of memory", fn);
         return MODEL_ERROR;
     }
-    g.failure[FMU_FAILURE_CAPACITY - 1] = '\0';
-    for (i = 0; i < MODEL_N_STRING; i++) values.string[i][MODEL_STRING_CAPACITY - 1] = '\0';
-    if (*state != NULL) {
-        s = own_block(inst, *state);
-        if (s == NULL) return not_own(inst, fn, *state);
-    } else {
+    memcpy(model, p + sizeof g + sizeof values, inst->data_size);
+    valid = validate_state(inst, fn, &g, &values, model);
+    inst->release(inst->alloc_env, model);
+    if (valid != MODEL_OK) return MODEL_ERROR;
+    /* *FMUstate: a state this instance made is overwritten (as Reference-FMUs reuse it);
+     * anything else (NULL, or a pointer this instance never made: FMI 2.0 section 2.1.8 has
+     * deserialize construct a copy and return the pointer to it, FMI 3.0 likewise) gets a
+     * new state, the pointer never dereferenced. */
+    s = *state != NULL ? own_block(inst, *state) : NULL;
+    if (s == NULL) {
         s = new_block(inst);
         if (s == NULL) {
             fmu_log(inst, MODEL_ERROR, "%s: out of memory", fn);

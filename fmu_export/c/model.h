@@ -98,6 +98,21 @@ void model_warn(const ModelLogger *logger, const char *fmt, ...)
 #endif
     ;
 
+/* A double as Python's repr writes it (shortest text that reads back; nan, inf, -inf): the
+ * one formatter of every native message, so that they read as the pythonfmu FMUs' ones. */
+void model_format_real(char *buf, size_t size, double x);
+
+/* For model_validate_state: MODEL_OK when the `size` bytes of `data` are all zero (a state taken
+ * before initialization carries no model), else MODEL_ERROR with a message naming `what`. */
+ModelStatus model_state_block_zero(const void *data, size_t size, const char *what,
+                                   const ModelLogger *logger);
+
+/* For model_validate_state: `fresh` (`size` bytes) zeroed and initialized by this model's
+ * model_initialize from a copy of `values` at `start_time`; MODEL_ERROR with a message when
+ * the state's parameters do not pass its checks. */
+ModelStatus model_state_rebuild(void *fresh, size_t size, const ModelValues *values,
+                                double start_time, const ModelLogger *logger);
+
 /* Grid snapping, the one rule of the glue and the models (and of the pythonfmu FMUs,
  * FmiAdapter._grid_index / GRID_SLACK): a host time t stands for the grid point t0 + k h0,
  * k = round((t - t0) / h0) >= 0 (h0: the host's first step size), when it is within
@@ -136,5 +151,16 @@ ModelStatus model_initialize(void *data, ModelValues *values, double start_time,
  * latches the failure). */
 ModelStatus model_do_step(void *data, ModelValues *values, double t, double h, double host_h,
                           const ModelLogger *logger);
+
+/* A state is a state of this FMU or it is refused: check the model block `data` of an FMU
+ * state being deserialized or set (the glue has checked its own part and that every Real
+ * parameter and output is finite; the checksum is against corruption, this is against
+ * forgery). `initialized` is 0 for a state taken before exitInitializationMode (the block is
+ * then the zero-filled one of a fresh instance), 1 after it. Every value finite and in its
+ * range, every structural field (the model built from its parameters) exactly what
+ * model_initialize builds from them, the outputs those of the model's state. MODEL_OK, or
+ * MODEL_ERROR with a message naming the field and its value. `data` is not changed. */
+ModelStatus model_validate_state(const void *data, const ModelValues *values, int initialized,
+                                 const ModelLogger *logger);
 
 #endif /* FMU_EXPORT_MODEL_H */

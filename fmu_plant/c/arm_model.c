@@ -9,8 +9,12 @@
 #include "arm.h"
 #include "model.h"
 
-/* A bound on the internal steps of one communication step (the run stays bounded). */
-#define ARM_MAX_SUBSTEPS 10000000L
+/* A bound on the internal steps of one communication step (the run stays bounded): the
+ * pythonfmu slave's fmu_plant.fmu_slaves.MAX_SUBSTEPS, and the declared range of substep
+ * (MIN_SUBSTEP, MAX_SUBSTEP), one limit in both kinds and in the README. */
+#define ARM_MAX_SUBSTEPS 100000L
+#define ARM_MIN_SUBSTEP 1e-7
+#define ARM_MAX_SUBSTEP 1.0
 
 typedef struct {
     ArmConstants k;
@@ -51,10 +55,11 @@ ModelStatus model_initialize(void *data, ModelValues *values, double start_time,
                       "finite", X0_NAMES[i], text);
             return MODEL_ERROR;
         }
-    if (!(isfinite(r[R_substep]) && r[R_substep] > 0.0)) {
+    if (!(isfinite(r[R_substep]) && r[R_substep] >= ARM_MIN_SUBSTEP
+          && r[R_substep] <= ARM_MAX_SUBSTEP)) {
         arm_format_real(text, sizeof text, r[R_substep]);
         model_log(logger, MODEL_ERROR, "initialization failed: parameter substep = %s is out "
-                  "of range: must be finite and > 0", text);
+                  "of range: must be in [%g, %g] s", text, ARM_MIN_SUBSTEP, ARM_MAX_SUBSTEP);
         return MODEL_ERROR;
     }
     if (strcmp(integrator, "dp5") == 0) {
@@ -117,8 +122,9 @@ ModelStatus model_do_step(void *data, ModelValues *values, double t, double h, d
     if (n < 0) {
         arm_format_real(a, sizeof a, h);
         arm_format_real(b, sizeof b, d->substep);
-        model_log(logger, MODEL_DISCARD, "communication step %s with substep = %s needs more "
-                  "than %ld internal steps", a, b, ARM_MAX_SUBSTEPS);
+        model_log(logger, MODEL_DISCARD, "step h = %s with substep = %s needs %.0f internal "
+                  "steps; at most %ld are allowed (the step is refused before it starts)", a,
+                  b, ceil(h / d->substep - 1e-9), ARM_MAX_SUBSTEPS);
         return MODEL_DISCARD;
     }
     memcpy(x, d->x, sizeof x);
@@ -138,5 +144,48 @@ ModelStatus model_do_step(void *data, ModelValues *values, double t, double h, d
     memcpy(d->x, x, sizeof x);
     d->t = t + h;
     for (i = 0; i < 4; i++) values->real[X_INDEX[i]] = x[i];
+    return MODEL_OK;
+}
+
+/* model.h: the arm's part of a state. The constants must be bit for bit those
+ * model_initialize builds from the state's parameters (which pass its checks), the
+ * integrator and substep those parameters, the arm state finite and published as the outputs,
+ * the time finite. */
+ModelStatus model_validate_state(const void *data, const ModelValues *values, int initialized,
+                                 const ModelLogger *logger)
+{
+    const ArmData *d = (const ArmData *)data;
+    ArmData fresh;
+    char text[32];
+    int i;
+    if (!initialized) return model_state_block_zero(data, sizeof(ArmData), "an arm", logger);
+    if (!isfinite(d->t)) {
+        arm_format_real(text, sizeof text, d->t);
+        model_log(logger, MODEL_ERROR, "state refused: the arm's time %s is not finite", text);
+        return MODEL_ERROR;
+    }
+    if (model_state_rebuild(&fresh, sizeof fresh, values, d->t, logger) != MODEL_OK)
+        return MODEL_ERROR;
+    if (memcmp(&d->k, &fresh.k, sizeof d->k) != 0 || d->integrator != fresh.integrator
+        || d->pad_ != 0 || !(d->substep == fresh.substep)) {
+        arm_format_real(text, sizeof text, d->substep);
+        model_log(logger, MODEL_ERROR, "state refused: the arm's constants, integrator or "
+                  "substep (%s) are not those its parameters build", text);
+        return MODEL_ERROR;
+    }
+    for (i = 0; i < 4; i++) {
+        if (!isfinite(d->x[i])) {
+            arm_format_real(text, sizeof text, d->x[i]);
+            model_log(logger, MODEL_ERROR, "state refused: the arm state %s = %s is not finite",
+                      X_NAMES[i], text);
+            return MODEL_ERROR;
+        }
+        if (!(values->real[X_INDEX[i]] == d->x[i])) {
+            arm_format_real(text, sizeof text, values->real[X_INDEX[i]]);
+            model_log(logger, MODEL_ERROR, "state refused: the output %s = %s is not the arm "
+                      "state", X_NAMES[i], text);
+            return MODEL_ERROR;
+        }
+    }
     return MODEL_OK;
 }

@@ -72,3 +72,29 @@ ModelStatus model_do_step(void *data, ModelValues *values, double t, double h, d
     publish(d, values, model_grid_time(t + h, d->t0, d->h0));
     return MODEL_OK;
 }
+
+/* model.h: the reference's part of a state: its tables bit for bit those model_initialize
+ * builds from the state's parameters (which pass its checks), the grid origin and the first
+ * step size finite (the step size >= 0); the outputs are checked finite by the glue. */
+ModelStatus model_validate_state(const void *data, const ModelValues *values, int initialized,
+                                 const ModelLogger *logger)
+{
+    const ReferenceData *d = (const ReferenceData *)data;
+    ReferenceData fresh;
+    if (!initialized)
+        return model_state_block_zero(data, sizeof(ReferenceData), "a reference", logger);
+    if (!isfinite(d->t0) || !(isfinite(d->h0) && d->h0 >= 0.0)) {
+        model_log(logger, MODEL_ERROR, "state refused: the reference's start time %.17g or "
+                  "first step size %.17g is not finite (or < 0)", d->t0, d->h0);
+        return MODEL_ERROR;
+    }
+    if (model_state_rebuild(&fresh, sizeof fresh, values, d->t0, logger) != MODEL_OK)
+        return MODEL_ERROR;
+    fresh.h0 = d->h0;
+    if (memcmp(&fresh, d, sizeof fresh) != 0) {
+        model_log(logger, MODEL_ERROR, "state refused: the reference's tables are not those "
+                  "its parameters build");
+        return MODEL_ERROR;
+    }
+    return MODEL_OK;
+}

@@ -33,26 +33,8 @@ static const int OUT_INDEX[(SIG_N + 1) * SIG_P] = SIG_OUT_INDEX;
 
 size_t model_data_size(void) { return sizeof(SignalData); }
 
-/* A double as Python's repr writes it (shortest text that reads back; nan, inf, -inf). */
-static void format_real(char *buf, size_t size, double x)
-{
-    int prec;
-    if (isnan(x)) {
-        snprintf(buf, size, "nan");
-        return;
-    }
-    if (isinf(x)) {
-        snprintf(buf, size, x > 0 ? "inf" : "-inf");
-        return;
-    }
-    for (prec = 1; prec <= 17; ++prec) {
-        snprintf(buf, size, "%.*g", prec, x);
-        if (strtod(buf, NULL) == x)
-            break;
-    }
-    if (strpbrk(buf, ".e") == NULL && strlen(buf) + 3 <= size)
-        strcat(buf, ".0");
-}
+/* the one formatter of reals in messages (model_common.c) */
+#define format_real model_format_real
 
 /* check_finite("parameter NAME", value) of GenericReference._make for one table (cols per
  * channel; cols < 0: the vector offset[i]). */
@@ -163,5 +145,31 @@ ModelStatus model_do_step(void *data, ModelValues *values, double t, double h, d
     (void)host_h;
     if (!(d->h0 > 0.0)) d->h0 = h;
     publish(d, values, model_grid_time(t + h, d->t0, d->h0));
+    return MODEL_OK;
+}
+
+/* model.h: the reference's part of a state: its tables bit for bit those model_initialize
+ * builds from the state's parameters (which pass its checks), the grid origin and the first
+ * step size finite (the step size >= 0); the outputs are checked finite by the glue. */
+ModelStatus model_validate_state(const void *data, const ModelValues *values, int initialized,
+                                 const ModelLogger *logger)
+{
+    const SignalData *d = (const SignalData *)data;
+    SignalData fresh;
+    if (!initialized)
+        return model_state_block_zero(data, sizeof(SignalData), "a reference", logger);
+    if (!isfinite(d->t0) || !(isfinite(d->h0) && d->h0 >= 0.0)) {
+        model_log(logger, MODEL_ERROR, "state refused: the reference's start time %.17g or "
+                  "first step size %.17g is not finite (or < 0)", d->t0, d->h0);
+        return MODEL_ERROR;
+    }
+    if (model_state_rebuild(&fresh, sizeof fresh, values, d->t0, logger) != MODEL_OK)
+        return MODEL_ERROR;
+    fresh.h0 = d->h0;
+    if (memcmp(&fresh, d, sizeof fresh) != 0) {
+        model_log(logger, MODEL_ERROR, "state refused: the reference's tables are not those "
+                  "its parameters build");
+        return MODEL_ERROR;
+    }
     return MODEL_OK;
 }

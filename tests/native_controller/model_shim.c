@@ -1,7 +1,7 @@
 /* model_shim.c - test-only driver of a model file (fmu_export/c/model.h) through ctypes: the
  * value arrays at their start values, get/set by index, initialize and step with the log
- * captured into a caller's buffer. It also provides model_log (model_common.c's job in an
- * FMU), so the model file is tested without the FMI glue. */
+ * captured into a caller's buffer (model_common.c's model_log and model_warn reach the
+ * shim's logger), so the model file is tested without the FMI glue. */
 #include <stdarg.h>
 #include <stdio.h>
 #include <string.h>
@@ -32,27 +32,6 @@ static void capture_log(void *env, ModelStatus status, const char *category,
     c->count++;
 }
 
-void model_log(const ModelLogger *logger, ModelStatus status, const char *fmt, ...)
-{
-    char message[1024];
-    va_list ap;
-    va_start(ap, fmt);
-    vsnprintf(message, sizeof message, fmt, ap);
-    va_end(ap);
-    logger->log(logger->env, status, status >= MODEL_DISCARD ? "logStatusDiscard" : "log",
-                message);
-}
-
-void model_warn(const ModelLogger *logger, const char *fmt, ...)
-{
-    char message[1024];
-    va_list ap;
-    va_start(ap, fmt);
-    vsnprintf(message, sizeof message, fmt, ap);
-    va_end(ap);
-    logger->log(logger->env, MODEL_WARNING, MODEL_CATEGORY_STDERR, message);
-}
-
 SHIM_EXPORT size_t mshim_values_size(void)
 {
     return sizeof(ModelValues);
@@ -73,11 +52,23 @@ SHIM_EXPORT void mshim_values_start(ModelValues *v)
         v->integer[i] = MODEL_INTEGER_START[i];
     for (i = 0; i < MODEL_N_BOOLEAN; ++i)
         v->boolean[i] = MODEL_BOOLEAN_START[i];
+    for (i = 0; i < MODEL_N_STRING; ++i) {
+        strncpy(v->string[i], MODEL_STRING_START[i], MODEL_STRING_CAPACITY - 1);
+        v->string[i][MODEL_STRING_CAPACITY - 1] = '\0';
+    }
 }
 
 SHIM_EXPORT void mshim_set_real(ModelValues *v, int index, double x)
 {
     v->real[index] = x;
+}
+
+SHIM_EXPORT int mshim_set_string(ModelValues *v, int index, const char *x)
+{
+    if (strlen(x) >= MODEL_STRING_CAPACITY)
+        return 1;
+    strcpy(v->string[index], x);
+    return 0;
 }
 
 SHIM_EXPORT double mshim_get_real(const ModelValues *v, int index)

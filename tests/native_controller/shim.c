@@ -11,7 +11,7 @@
 #define SHIM_EXPORT
 #endif
 
-/* sizes: [n, p, k, L, rows, n_params, sizeof(Controller)] */
+/* sizes: [n, p, k, L, rows, n_params (the doubles of ControllerParams), sizeof(Controller)] */
 SHIM_EXPORT void shim_layout(long out[7])
 {
     out[0] = CTL_N;
@@ -19,15 +19,17 @@ SHIM_EXPORT void shim_layout(long out[7])
     out[2] = CTL_K;
     out[3] = CTL_L;
     out[4] = CTL_N_ROWS;
-    out[5] = (long)(sizeof(ControllerParams) / sizeof(double));
+    out[5] = (long)(offsetof(ControllerParams, velocity) / sizeof(double));
     out[6] = (long)sizeof(Controller);
 }
 
-/* params: the doubles of ControllerParams in field order */
-SHIM_EXPORT void shim_init(Controller *c, const double *params)
+/* params: the doubles of ControllerParams in field order; velocity: CTL_VELOCITY_* */
+SHIM_EXPORT void shim_init(Controller *c, const double *params, int velocity)
 {
     ControllerParams p;
-    memcpy(&p, params, sizeof p);
+    memset(&p, 0, sizeof p);
+    memcpy(&p, params, offsetof(ControllerParams, velocity));
+    p.velocity = velocity;
     controller_init(c, &p);
 }
 
@@ -76,11 +78,15 @@ SHIM_EXPORT void shim_params_out(const Controller *c, double *theta, double *rat
     memcpy(theta0, c->bank.theta0, sizeof c->bank.theta0);
 }
 
-/* the numpy controller's state; mask (2 L flags, per row left then right) or NULL (cold) */
+/* the numpy controller's state; vel: vel0, vel1, x_prev (3 p values); mask (2 L flags, per
+ * row left then right) or NULL (cold) */
 SHIM_EXPORT void shim_set_state(Controller *c, const double *theta, const double *rate,
-                                const double *z, const double *sign_s, double t, int has_t,
-                                const unsigned char *mask)
+                                const double *z, const double *sign_s, const double *vel,
+                                double t, int has_t, const unsigned char *mask)
 {
+    memcpy(c->vel0, vel, sizeof c->vel0);
+    memcpy(c->vel1, vel + CTL_P, sizeof c->vel1);
+    memcpy(c->x_prev, vel + 2 * CTL_P, sizeof c->x_prev);
     memcpy(c->theta, theta, sizeof c->theta);
     memcpy(c->rate, rate, sizeof c->rate);
     memcpy(c->z, z, sizeof c->z);
@@ -93,6 +99,14 @@ SHIM_EXPORT void shim_set_state(Controller *c, const double *theta, const double
     } else {
         c->bank.has_mask = 0;
     }
+}
+
+/* the velocity estimator's state: vel0, vel1, x_prev (3 p values) */
+SHIM_EXPORT void shim_vel_out(const Controller *c, double *vel)
+{
+    memcpy(vel, c->vel0, sizeof c->vel0);
+    memcpy(vel + CTL_P, c->vel1, sizeof c->vel1);
+    memcpy(vel + 2 * CTL_P, c->x_prev, sizeof c->x_prev);
 }
 
 /* pinv_apply alone (G row-major p x k, v p values): u (k), sigma_min */

@@ -1,0 +1,205 @@
+"""The optimiser and the tuning loop: optuna over the controller's parameters, resumable.
+
+The study lives in ``DIR/study.db`` (optuna's RDB storage on SQLite): every finished trial,
+its parameters, its per-draw metrics (user attributes), the baseline's runs and the
+validation are in it, so an interrupted tuning loses nothing but the runs of the batch in
+flight: ``--resume`` marks that batch's trials failed and asks for their parameters again.
+Trials go in batches (``[tune] batch``, default enough trials to keep the workers busy), every
+trial's draws as one set of tasks on the dask cluster; TPE runs with the constant liar so the
+trials of a batch differ, CMA-ES starts from the controller's own values. The first trial is
+the starting controller itself (its values clipped into the ranges).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from .evaluate import BASELINE, TUNED, Draw, Evaluator
+from .score import DRAW_KEYS, draw_measures, score_trial
+from .space import Dimension
+from .spec import TuneError, TuneSpec
+
+__all__ = ["STUDY_NAME", "make_sampler", "open_study", "run_search", "trial_records"]
+
+STUDY_NAME = "cosim-tune"
+
+
+def make_sampler(spec: TuneSpec, dims: Sequence[Dimension], batch: int) -> Any:
+    """optuna's sampler for ``[tune] sampler`` (seeded by ``[tune] seed``)."""
+    import optuna
+
+    if spec.sampler == "cmaes":
+        x0 = {d.name: min(max(d.start, d.lo), d.hi) for d in dims}
+        return optuna.samplers.CmaEsSampler(x0=x0, seed=spec.seed, n_startup_trials=1,
+                                            warn_independent_sampling=False)
+    if spec.sampler == "random":
+        return optuna.samplers.RandomSampler(seed=spec.seed)
+    return optuna.samplers.TPESampler(seed=spec.seed, multivariate=True,
+                                      constant_liar=batch > 1,
+                                      n_startup_trials=min(10, max(2, spec.trials // 5)))
+
+
+def open_study(out: Path, spec: TuneSpec, dims: Sequence[Dimension], batch: int,
+               resume: bool, fmu_hashes: Mapping[str, Any]) -> Any:
+    """The study in ``out/study.db``: new (refused when one exists without ``resume``) or
+    resumed (refused when the spec or the FMUs changed); stale running trials recovered."""
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    db = out / "study.db"
+    exists = db.is_file()
+    if exists and not resume:
+        raise TuneError(f"{out} already holds a tuning (study.db): use --resume to continue "
+                        "it or choose another --out")
+    if resume and not exists:
+        raise TuneError(f"{out}: nothing to resume (no study.db)")
+    storage = optuna.storages.RDBStorage(f"sqlite:///{db.resolve()}",
+                                         engine_kwargs={"connect_args": {"timeout": 60}})
+    study = optuna.create_study(study_name=STUDY_NAME, storage=storage, direction="minimize",
+                                sampler=make_sampler(spec, dims, batch), load_if_exists=True)
+    attrs = study.user_attrs
+    if exists:
+        if attrs.get("spec_hash") != spec.spec_hash:
+            raise TuneError(f"cannot resume: the spec changed (hash "
+                            f"{str(attrs.get('spec_hash', '?'))[:12]} recorded, "
+                            f"{spec.spec_hash[:12]} now; only trials and validation_draws "
+                            "may change); use another --out")
+        if attrs.get("fmu_hashes") != dict(fmu_hashes):
+            raise TuneError("cannot resume: the controller or system FMUs changed since the "
+                            "tuning started; use another --out")
+        _recover(study)
+    else:
+        study.set_user_attr("spec_hash", spec.spec_hash)
+        study.set_user_attr("fmu_hashes", dict(fmu_hashes))
+        study.enqueue_trial({d.name: min(max(d.start, d.lo), d.hi) for d in dims},
+                            user_attrs={"start": True})
+    return study
+
+
+def _recover(study: Any) -> None:
+    """Trials left running by an interruption: marked failed, their parameters asked again."""
+    import optuna
+
+    for t in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)):
+        study.tell(t.number, state=optuna.trial.TrialState.FAIL)
+        study.enqueue_trial(dict(t.params), user_attrs={"requeued_from": t.number,
+                                                        **({"start": True} if
+                                                           t.user_attrs.get("start") else {})})
+
+
+def _distributions(dims: Sequence[Dimension]) -> dict[str, Any]:
+    from optuna.distributions import FloatDistribution
+
+    return {d.name: FloatDistribution(d.lo, d.hi, log=d.log) for d in dims}
+
+
+def _compact(row: Mapping[str, Any], n: int) -> dict[str, Any]:
+    """What a run's row keeps in the study: status and the per-channel metrics."""
+    out: dict[str, Any] = {"status": row.get("status"), "error": row.get("error", "")}
+    for k in DRAW_KEYS:
+        for i in range(1, n + 1):
+            out[f"{k}[{i}]"] = row.get(f"{k}[{i}]")
+    return out
+
+
+def baseline_rows(study: Any, ev: Evaluator, draws: Sequence[Draw], attr: str
+                  ) -> list[dict[str, Any]]:
+    """The baseline's runs on ``draws`` (from the study when recorded, else run and
+    recorded under ``attr``)."""
+    if not ev.spec.goal.relative:
+        return [{} for _ in draws]
+    n = len(ev.channels["error"])
+    have = study.user_attrs.get(attr)
+    if have is not None and len(have) == len(draws):
+        return list(have)
+    rows = [_compact(r, n) for r in ev.run([(BASELINE, d, {}) for d in draws])]
+    study.set_user_attr(attr, rows)
+    return rows
+
+
+def _complete(study: Any) -> int:
+    import optuna
+
+    return len(study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,)))
+
+
+def run_search(study: Any, ev: Evaluator, dims: Sequence[Dimension], trials: int,
+               batch: int, quiet: bool = False,
+               on_batch: Callable[[], None] | None = None) -> dict[str, Any]:
+    """Ask, evaluate and tell trials in batches until ``trials`` are complete; returns the
+    timing of this call (trials run, seconds, trials per minute)."""
+    spec = ev.spec
+    n = len(ev.channels["error"])
+    base = baseline_rows(study, ev, ev.search, "baseline_search")
+    dist = _distributions(dims)
+    done = _complete(study)
+    bar = _bar(trials, done, quiet)
+    t0 = time.perf_counter()
+    ran = 0
+    try:
+        while done < trials:
+            k = min(batch, trials - done)
+            asked = [study.ask(dist) for _ in range(k)]
+            jobs = []
+            for t in asked:
+                values = {d.name: float(t.params[d.name]) for d in dims}
+                ev.check_values(values)
+                jobs += [(TUNED, d, values) for d in ev.search]
+            rows = ev.run(jobs)
+            for j, t in enumerate(asked):
+                mine = rows[j * len(ev.search):(j + 1) * len(ev.search)]
+                meas = [draw_measures(r, b, spec.goal, n) for r, b in zip(mine, base)]
+                sc = score_trial(meas, spec.goal)
+                t.set_user_attr("draws", [_compact(r, n) for r in mine])
+                t.set_user_attr("score", _json_safe(sc))
+                study.tell(t, sc["objective"])
+            done += k
+            ran += k
+            if bar is not None:
+                bar.update(k)
+            if on_batch is not None:
+                on_batch()
+    finally:
+        if bar is not None:
+            bar.close()
+    dt = time.perf_counter() - t0
+    return {"trials_run": ran, "search_s": dt,
+            "trials_per_min": ran / dt * 60.0 if ran and dt > 0 else None,
+            "workers": ev.n_workers()}
+
+
+def _json_safe(d: Mapping[str, Any]) -> dict[str, Any]:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, float) and not math.isfinite(v):
+            v = "inf" if v > 0 else ("-inf" if v < 0 else "nan")
+        out[k] = v
+    return out
+
+
+def _bar(total: int, initial: int, quiet: bool) -> Any:
+    if quiet:
+        return None
+    try:
+        from tqdm import tqdm
+    except ImportError:  # pragma: no cover
+        return None
+    return tqdm(total=total, initial=initial, unit="trial", desc="tune", file=sys.stderr,
+                disable=not sys.stderr.isatty())
+
+
+def trial_records(study: Any) -> list[dict[str, Any]]:
+    """Every trial of the study as plain data: number, state, parameters, score, draws."""
+    out = []
+    for t in study.get_trials(deepcopy=False):
+        sc = {k: (float(v) if isinstance(v, str) and v in ("inf", "-inf", "nan") else v)
+              for k, v in (t.user_attrs.get("score") or {}).items()}
+        out.append({"trial": t.number, "state": t.state.name, "params": dict(t.params),
+                    "value": t.value, "score": sc, "draws": t.user_attrs.get("draws") or [],
+                    "start": bool(t.user_attrs.get("start"))})
+    return out

@@ -1,0 +1,25 @@
+"""Issue 21: the libFuzzer harness ``tests/fuzz/fuzz_fmi.c`` (ASan + UBSan, over FMI call
+sequences, FMU states and parameters; its oracle: finite outputs after OK, accepted forged
+states healthy, bounded steps) against the native FMUs' shipped sources, FMI 2.0 and 3.0:
+a fixed number of executions with a fixed seed from the seed corpus in the repository. The
+longer campaign: ``python tests/_fuzz_support.py`` (README)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from _fuzz_support import compile_harness, run_fuzzer
+from _native_support import native_fmus
+
+RUNS = 1000
+
+
+@pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.parametrize("name", ["IT2AFSTC", "TwoLinkArm", "Reference"])
+def test_fuzz_harness_fixed_runs(name: str, version: int, tmp_path: Path) -> None:
+    fmu = native_fmus() / ("native" if version == 2 else "native-fmi3") / f"{name}.fmu"
+    exe = compile_harness(fmu, tmp_path)
+    run = run_fuzzer(exe, tmp_path / "corpus", runs=RUNS, seed=1, timeout=300)
+    assert run.returncode == 0 and run.findings == 0, run.output[-4000:]
+    assert run.executions >= RUNS, run.output[-2000:]

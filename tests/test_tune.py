@@ -1,0 +1,219 @@
+"""``cosim tune`` (issue 22): a short tuning end to end through the console script from a user's
+folder (relative paths), best.toml read back and built, resume extending the budget, the
+recovery of interrupted trials, spec errors naming file and key, the validation draws apart
+from the search's. Runs of 0.5 s of the paper's arm with a noisy sensor, 2 draws, 1 worker."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from _fmu_support import built_fmus
+
+from cosim.tune.spec import TuneError, load_tune_spec
+
+ROOT = Path(__file__).resolve().parents[1]
+COSIM = str(Path(sys.executable).with_name("cosim"))
+
+SPEC = """
+[tune]
+system = "paper"
+controller = "{controller}"
+fmu_dir = "my fmus"
+stop_time = 0.5
+step = 1e-3
+ss_start = 0.2
+trials = 50
+draws = 2
+validation_draws = 2
+seed = 5
+
+[tune.space]
+{space}
+
+[tune.random]
+"Arm.q0[1]" = {{ dist = "uniform", low = -0.3, high = 0.3 }}
+d_scale = {{ dist = "uniform", low = 0.5, high = 1.5 }}
+
+[tune.derived]
+"Arm.d_amp[1]" = "0.6 * d_scale"
+
+[tune.sensor]
+noise_std = [2e-4, 2e-4, 1e-3, 1e-3]
+
+[tune.goal]
+baseline = "FSTC"
+tracking_ratio = 3.0
+chattering_ratio = 1.0
+"""
+SPACE = 'lam = [2.0, 20.0, "log"]\ns_radius = [0.05, 2.0, "log"]'
+
+
+def _folder(tmp: Path, controller: str = "IT2AFSTC", space: str = SPACE) -> Path:
+    (tmp / "my fmus").mkdir(exist_ok=True)
+    for n in ("IT2AFSTC", "FSTC", "TwoLinkArm", "Reference", "Sensor"):
+        if not (tmp / "my fmus" / f"{n}.fmu").is_file():
+            shutil.copy(built_fmus() / f"{n}.fmu", tmp / "my fmus")
+    (tmp / "spec.toml").write_text(SPEC.format(controller=controller, space=space))
+    return tmp
+
+
+def _csv(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.fixture(scope="module")
+def tuned(tmp_path_factory) -> Path:
+    """Two trials through the console script, run from the user's folder."""
+    d = _folder(tmp_path_factory.mktemp("tune"))
+    proc = subprocess.run([COSIM, "tune", "spec.toml", "--out", "out", "--workers", "1",
+                           "--trials", "2", "--quiet"], cwd=d, capture_output=True,
+                          text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    return d
+
+
+def test_a_short_tuning_writes_trials_best_validation_and_report(tuned):
+    out = tuned / "out"
+    rows = _csv(out / "trials.csv")
+    assert [r["trial"] for r in rows] == ["0", "1"]
+    assert rows[0]["start"] == "true" and rows[1]["start"] == "false"
+    # trial 0 is the starting IT2AFSTC itself: the FMU's own lambda and s_range
+    assert float(rows[0]["lambda[1]"]) == 5.0 and float(rows[0]["s_range"]) == 1.0
+    assert all(r["state"] == "COMPLETE" and r["d0_status"] and r["d1_status"] for r in rows)
+    assert 2.0 <= float(rows[1]["lambda[2]"]) <= 20.0
+    info = json.loads((out / "tune.json").read_text())
+    assert info["best_trial"] in (0, 1) and set(info["best_params"]) == {
+        "lambda[1]", "lambda[2]", "s_range"}
+    report = (out / "report.md").read_text()
+    assert "## Validation: 2 fresh draws" in report and "| baseline (FSTC) |" in report
+    assert "![tracking against chattering](fig_front.png)" in report
+    assert (out / "fig_front.png").stat().st_size > 10_000
+    # the validation's measures are the ratios of the runs' own metrics to FSTC's
+    val = _csv(out / "validation.csv")
+    base = {r["draw"]: r for r in val if r["controller"].startswith("baseline")}
+    tuned_rows = [r for r in val if r["controller"].startswith("tuned")]
+    assert len(tuned_rows) == 2 and len(base) == 2
+    for r in tuned_rows:
+        b = base[r["draw"]]
+        want = max(float(r[f"rms_e_ss[{i}]"]) / float(b[f"rms_e_ss[{i}]"]) for i in (1, 2))
+        assert math.isclose(float(r["tracking"]), want, rel_tol=1e-12)
+        assert r["noise_seed"] == b["noise_seed"]  # paired: the same noise for both
+
+
+def test_best_toml_is_a_controller_toml_that_builds(tuned):
+    from cosim.engine.ssp import fmu_parameters
+    from fmu_controller.toml_config import load_controller_toml
+
+    best = json.loads((tuned / "out" / "tune.json").read_text())["best_params"]
+    ct = load_controller_toml(tuned / "out" / "best.toml")
+    assert ct.config.lam == (best["lambda[1]"], best["lambda[2]"])
+    assert ct.config.s_radius == (best["s_range"], best["s_range"])
+    assert ct.config.reaching == "fuzzy_super_twisting" and ct.interface.control == (
+        "u[1]", "u[2]")
+    proc = subprocess.run([sys.executable, str(ROOT / "build_fmus.py"), "--config",
+                           "out/best.toml", "--name", "TunedArm", "--out", "built",
+                           "--no-reference"], cwd=tuned, capture_output=True, text=True,
+                          timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    params = fmu_parameters(tuned / "built" / "TunedArm.fmu")
+    assert params["lambda[2]"][1] == best["lambda[2]"]
+    assert params["s_range[1]"][1] == best["s_range"]
+
+
+def test_resume_extends_the_budget_and_keeps_every_trial(tuned):
+    from distributed import Client
+
+    from cosim.tune.tuner import run_tune
+
+    out = tuned / "out"
+    before = (out / "trials.csv").read_text().splitlines()
+    spec = load_tune_spec(tuned / "spec.toml")
+    with pytest.raises(TuneError, match="already holds a tuning.*--resume"):
+        run_tune(spec, out, trials=3, quiet=True)
+    with Client(processes=False, n_workers=1, threads_per_worker=1,
+                dashboard_address=":0") as client:
+        info = run_tune(spec, out, resume=True, trials=3, quiet=True, client=client)
+    after = (out / "trials.csv").read_text().splitlines()
+    assert len(after) == 4 and info["timing"]["trials_run"] == 1
+    assert after[1:3] == before[1:3]  # the first two trials as they were (not run again)
+
+
+def test_interrupted_trials_are_asked_again(tmp_path):
+    import optuna
+
+    from cosim.tune.search import open_study
+    from cosim.tune.space import Dimension
+
+    spec = load_tune_spec(_folder(tmp_path) / "spec.toml")
+    dims = [Dimension("lambda[1]", "lam", 2.0, 20.0, True, 5.0)]
+    study = open_study(tmp_path, spec, dims, 1, False, {"tuned": "h"})
+    dist = {"lambda[1]": optuna.distributions.FloatDistribution(2.0, 20.0, log=True)}
+    running = study.ask(dist)  # interrupted here: asked, never told
+    assert running.params == {"lambda[1]": 5.0}
+    study = open_study(tmp_path, spec, dims, 1, True, {"tuned": "h"})
+    states = [t.state.name for t in study.get_trials()]
+    assert states == ["FAIL", "WAITING"]
+    again = study.ask(dist)
+    assert again.params == {"lambda[1]": 5.0} and again.user_attrs["requeued_from"] == 0
+    with pytest.raises(TuneError, match="FMUs changed"):
+        open_study(tmp_path, spec, dims, 1, True, {"tuned": "other"})
+    with pytest.raises(TuneError, match="already holds a tuning"):
+        open_study(tmp_path, spec, dims, 1, False, {"tuned": "h"})
+
+
+def test_spec_errors_exit_2_naming_the_file_and_the_key(tmp_path):
+    d = _folder(tmp_path, space='lam = [5.0, 1.0]')
+    proc = subprocess.run([COSIM, "tune", "spec.toml", "--out", "o"], cwd=d,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert "spec spec.toml: [tune.space] lam: lo = 5.0 must be < hi = 1.0" in proc.stderr
+    (d / "u.toml").write_text(SPEC.format(controller="IT2AFSTC", space=SPACE)
+                              .replace("seed = 5", "seed = 5\nsamples = 3"))
+    with pytest.raises(TuneError, match=r"spec .*u.toml: \[tune\] has unknown key\(s\) "
+                                        "samples"):
+        load_tune_spec(d / "u.toml")
+    (d / "r.toml").write_text(SPEC.format(controller="IT2AFSTC", space=SPACE)
+                              .replace('dist = "uniform", low = 0.5', 'dist = "odd", low = 0.5'))
+    with pytest.raises(TuneError, match=r"r.toml: random 'd_scale': unknown dist 'odd'"):
+        load_tune_spec(d / "r.toml")
+    # a field the controller does not have: FSTC has no fuzzy gains to adapt
+    from cosim.tune.tuner import run_tune
+
+    _folder(tmp_path, controller="FSTC", space='gamma_a = [10.0, 1000.0]')
+    with pytest.raises(TuneError, match=r"\[tune.space\] gamma_a: FSTC.fmu has no parameter "
+                                        r"for the field 'gamma_a' \(its tunable fields: .*alpha"):
+        run_tune(d / "spec.toml", d / "o2", quiet=True)
+
+
+def test_the_example_spec_reads():
+    spec = load_tune_spec(ROOT / "cosim" / "specs" / "tune_quick.toml")
+    assert spec.paper and spec.goal.baseline == "FSTC" and spec.goal.tracking_ratio == 3.0
+    assert [p.key for p in spec.space] == ["lam", "s_radius", "gamma_b", "phi"]
+    assert spec.sensor["noise_std"] == [2e-4, 2e-4, 1e-3, 1e-3]
+
+
+def test_validation_draws_and_noise_seeds_are_apart_from_the_search(tuned, tmp_path):
+    from cosim.tune.evaluate import BASELINE, TUNED, Evaluator
+
+    spec = load_tune_spec(tuned / "spec.toml")
+    f = spec.fmu_dir
+    ev = Evaluator(spec, tmp_path, {TUNED: f / "IT2AFSTC.fmu", BASELINE: f / "FSTC.fmu"})
+    search = {d.noise_seed for d in ev.search}
+    valid = {d.noise_seed for d in ev.validation}
+    assert len(search) == 2 and len(valid) == 2 and not search & valid
+    q0 = {d.params["Arm.q0[1]"] for d in ev.search}
+    assert not q0 & {d.params["Arm.q0[1]"] for d in ev.validation}
+    assert all(d.params["Sensor.noise_dq[2]"] == 1e-3 for d in ev.search + ev.validation)
+    # the tuning run validated on exactly these draws
+    val = _csv(tuned / "out" / "validation.csv")
+    assert {int(r["noise_seed"]) for r in val} == valid
+    assert {float(r["Arm.q0[1]"]) for r in val} == {d.params["Arm.q0[1]"]
+                                                     for d in ev.validation}
