@@ -30,6 +30,7 @@ GROUPS = {
     "campaign": "bench.campaign_cases",
     "native": "bench.native_host_cases",
     "startup": "bench.startup_cases",
+    "tune": "bench.tune_cases",
 }
 
 

@@ -260,12 +260,23 @@ _GENERIC_DESCRIPTION = ("Reference trajectory x_d and its derivatives up to the 
 def declare(model: str, config: dict[str, Any] | None = None) -> dict[str, Any]:
     """The declaration (plain dict) of the plant-side FMU ``model``: a name of :data:`FMUS`,
     or ``GenericReference`` with the parsed TOML ``config`` of its controller."""
+    units: dict[str, dict[str, int]] = {}
     if model in FMUS:
         description, variables = FMUS[model][0], FMUS[model][1]()
     elif model == "GenericReference":
         description, variables = _GENERIC_DESCRIPTION, _generic_reference(config or {})
+        units = _declared_units(config or {}, {v.get("unit") for v in variables})
     else:
         raise ValueError(f"unknown plant-side FMU {model!r}; known: {sorted(FMUS)} or "
                          "GenericReference")
     return {"model": model, "description": description, "experiment": EXPERIMENT,
-            "variables": variables, "units": {}, "options": dict(OPTIONS)}
+            "variables": variables, "units": units, "options": dict(OPTIONS)}
+
+
+def _declared_units(config: dict[str, Any], used: set) -> dict[str, dict[str, int]]:
+    """The controller TOML's ``[fmu.units]`` definitions of the units in ``used`` (the
+    reference's own variables name them: ``dx_ref`` in ``m/s``); the controller's reader
+    checks the table itself."""
+    table = dict(config.get("fmu", {}).get("units", {}) or {})
+    return {str(u): {str(b): int(e) for b, e in dict(d).items()}
+            for u, d in table.items() if u in used}

@@ -31,7 +31,10 @@ from fmu_plant.declaration import reference_names
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = sorted((ROOT / "examples").glob("*.toml")) + [
-    ROOT / "examples" / "my_plant" / "controller.toml"]  # the tutorial's (README)
+    ROOT / "examples" / "my_plant" / "controller.toml",  # the tutorial's (README)
+    ROOT / "examples" / "my_plant" / "fstc.toml",  # its baseline for tune.toml
+    ROOT / "examples" / "two_mass" / "controller.toml",
+    ROOT / "examples" / "two_mass" / "fstc.toml"]
 HALF_PI = math.pi / 2
 
 
@@ -82,6 +85,23 @@ def test_the_three_readers_agree(key):
     names, units, p, n = reference_names(toml)
     assert (tuple(names), tuple(units), p, n) == (read.reference, read.reference_units,
                                                   cfg.p, cfg.n)
+
+
+@pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: f"{p.parent.name}/{p.name}")
+def test_the_reference_declares_the_units_of_the_toml(path):
+    """The reference FMU of every example TOML declares each unit its variables name: the
+    predefined ones by name, those of ``[fmu.units]`` (the two carts' m/s) with their
+    exponents, as the controller does."""
+    from fmu_export.declaration import declare
+
+    toml = tomllib.loads(path.read_text())
+    ref = declare("GenericReference", toml)  # refuses a unit neither predefined nor declared
+    ctrl = declare("GenericController", toml)
+    used = {v.unit for v in ref.variables} - {None}
+    assert used - set(UNIT_DEFINITIONS) == set(ref.units)
+    assert all(ref.units[u] == ctrl.units[u] for u in ref.units)
+    if path.parent.name == "two_mass":
+        assert ref.units["m/s"] == {"m": 1, "s": -1}
 
 
 def test_the_reader_is_pure():

@@ -126,7 +126,42 @@ def test_every_command_of_the_tutorial_runs_as_written(tmp_path):
         times.append((block.strip().splitlines()[0][:60], time.perf_counter() - t0))
         assert proc.returncode == 0, f"{block}\nstdout:\n{proc.stdout}\nstderr:\n{proc.stderr}"
         _check(block, proc, home, section)
+    t0 = time.perf_counter()
+    _tune_the_tutorial_plant(home, env)
+    times.append(("cosim tune examples/my_plant/tune.toml (shortened)", time.perf_counter() - t0))
     cpu1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     for cmd, wall in times:
         print(f"{wall:6.2f} s  {cmd}")
     print(f"children CPU: {cpu1.ru_utime + cpu1.ru_stime - cpu0.ru_utime - cpu0.ru_stime:.1f} s")
+
+
+def _tune_the_tutorial_plant(home: Path, env: dict[str, str]) -> None:
+    """The README's tuning of the tutorial's pendulum ("Tuning: cosim tune", its own plant),
+    the command as documented on the tutorial's SSP, with the spec's horizon and draws cut
+    (0.5 s, 1 draw, 1 validation draw) and ``--trials 2 --workers 1``: the spec's relative
+    paths, the TOML controller and TOML baseline built native, the SSP's controller swapped."""
+    text = (README.read_text(encoding="utf-8").split("## Tuning: `cosim tune`")[1]
+            .split("\n## ")[0])
+    command = "cosim tune examples/my_plant/tune.toml --out out/pendulum_tune --workers 2"
+    assert f"`{command}`" in text
+    shortened(home / "examples/my_plant/tune.toml")
+    proc = subprocess.run(command.replace("--workers 2", "--workers 1 --trials 2 --quiet")
+                          .split(), cwd=home, env=env, capture_output=True, text=True,
+                          timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    out = home / "out/pendulum_tune"
+    rows = (out / "trials.csv").read_text().splitlines()
+    assert len(rows) == 3 and all(",COMPLETE," in r for r in rows[1:]), rows
+    assert "fstc.toml" in (out / "report.md").read_text()
+    assert (out / "fmus" / "native").is_dir()  # the TOMLs built native
+    assert "[controller]" in (out / "best.toml").read_text()
+
+
+def shortened(spec: Path) -> None:
+    """Cut a tuning spec's horizon and draws (0.5 s, 1 draw, 1 validation draw) in place."""
+    short = {"stop_time": "0.5", "ss_start": "0.25", "draws": "1", "validation_draws": "1"}
+    lines = []
+    for ln in spec.read_text().splitlines():
+        key = ln.split("=")[0].strip()
+        lines.append(f"{key} = {short[key]}" if "=" in ln and key in short else ln)
+    spec.write_text("\n".join(lines) + "\n")

@@ -8,6 +8,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 import shutil
 import subprocess
 import sys
@@ -193,11 +194,47 @@ def test_spec_errors_exit_2_naming_the_file_and_the_key(tmp_path):
         run_tune(d / "spec.toml", d / "o2", quiet=True)
 
 
+def test_spec_paths_resolve_against_the_spec_and_a_toml_controller_builds_native(tmp_path):
+    """controller and baseline TOMLs (and .fmu) are named relative to the spec's folder, a
+    missing one is refused naming the key; a TOML controller is built once, native kind."""
+    import zipfile
+
+    from cosim.tune.evaluate import controller_fmu
+
+    d = tmp_path / "my plant"
+    d.mkdir()
+    shutil.copy(ROOT / "examples" / "two_mass" / "controller.toml", d / "ctl.toml")
+    shutil.copy(ROOT / "examples" / "two_mass" / "fstc.toml", d / "base line.toml")
+    (d / "sys.ssp").write_bytes(b"")  # read by the tuning, not by the spec's parser
+    text = (ROOT / "examples" / "two_mass" / "tune.toml").read_text()
+    text = (text.replace('"build/two_mass.ssp"', '"sys.ssp"')
+            .replace('controller = "controller.toml"', 'controller = "ctl.toml"')
+            .replace('baseline = "fstc.toml"', 'baseline = "base line.toml"'))
+    (d / "t.toml").write_text(text)
+    spec = load_tune_spec(d / "t.toml")
+    assert spec.controller == str(d / "ctl.toml")
+    assert spec.goal.baseline == str(d / "base line.toml") and spec.system == d / "sys.ssp"
+    (d / "m.toml").write_text(text.replace('"base line.toml"', '"gone.fmu"'))
+    with pytest.raises(TuneError, match=r"\[tune.goal\] baseline = 'gone.fmu': .*gone.fmu "
+                                        "not found"):
+        load_tune_spec(d / "m.toml")
+    fmu = controller_fmu(spec.controller, spec, tmp_path / "out")
+    assert fmu.parent == tmp_path / "out" / "fmus" / "native"
+    with zipfile.ZipFile(fmu) as z:
+        names = z.namelist()
+    assert "binaries/linux64/" + fmu.stem + ".so" in names
+    assert any(n.startswith("sources/") for n in names)
+    assert controller_fmu(spec.controller, spec, tmp_path / "out") == fmu  # built once
+
+
 def test_the_example_spec_reads():
     spec = load_tune_spec(ROOT / "cosim" / "specs" / "tune_quick.toml")
     assert spec.paper and spec.goal.baseline == "FSTC" and spec.goal.tracking_ratio == 3.0
     assert [p.key for p in spec.space] == ["lam", "s_radius", "gamma_b", "phi"]
     assert spec.sensor["noise_std"] == [2e-4, 2e-4, 1e-3, 1e-3]
+    wide = load_tune_spec(ROOT / "cosim" / "specs" / "tune_paper_noise.toml")  # README's run
+    assert wide.paper and wide.stop_time == 20.0 and wide.trials == 150 and wide.draws == 4
+    assert wide.sensor == spec.sensor and wide.controller == "IT2AFSTCsmooth"
 
 
 def test_validation_draws_and_noise_seeds_are_apart_from_the_search(tuned, tmp_path):
@@ -217,3 +254,32 @@ def test_validation_draws_and_noise_seeds_are_apart_from_the_search(tuned, tmp_p
     assert {int(r["noise_seed"]) for r in val} == valid
     assert {float(r["Arm.q0[1]"]) for r in val} == {d.params["Arm.q0[1]"]
                                                      for d in ev.validation}
+
+
+def test_the_readme_tuning_of_a_second_plant_runs_as_written(tmp_path):
+    """The README's block for the two carts (plant built by pythonfmu, controller native,
+    connect, tune) in a fresh clone, the spec shortened, ``--workers 1 --trials 2``."""
+    from test_readme_tutorial import blocks, clone, shortened
+
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    section = text.split("## Tuning: `cosim tune`")[1].split("\n## ")[0]
+    block, = blocks(section, "bash")
+    assert block.rstrip().endswith("--out out/two_mass_tune --workers 2")
+    home = tmp_path / "my clone"
+    clone(home)
+    shortened(home / "examples" / "two_mass" / "tune.toml")
+    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}"
+                                 f"{os.environ.get('PATH', '')}"}
+    env.pop("PYTHONPATH", None)
+    proc = subprocess.run(["bash", "-e", "-o", "pipefail", "-c",
+                           block.replace("--workers 2", "--workers 1 --trials 2 --quiet")],
+                          cwd=home, env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    out = home / "out" / "two_mass_tune"
+    rows = _csv(out / "trials.csv")
+    assert [r["state"] for r in rows] == ["COMPLETE", "COMPLETE"]
+    assert rows[0]["d0_status"] == "bounded"  # the preset on the carts, 0.5 s
+    assert {"lambda[1]", "lambda[2]", "gamma_b[2]", "phi[1]"} <= set(rows[0])
+    val = _csv(out / "validation.csv")
+    assert {r["controller"].split(" ")[0] for r in val} == {"tuned", "start", "baseline"}
+    assert "fstc.toml" in (out / "report.md").read_text()

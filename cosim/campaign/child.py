@@ -71,8 +71,10 @@ def child_main() -> None:
 
 def _warm(msg: dict[str, Any], masters: dict[str, Any]) -> dict[str, Any]:
     """Import the run-time modules and build a Master per system (inside the child)."""
+    import scipy.signal  # noqa: F401  (the metrics import it at their first call: ~1 s)
+
     from ..engine.master import MasterError
-    from ..study.metrics import compute_metrics  # noqa: F401  (imports scipy.signal once)
+    from ..study.metrics import compute_metrics  # noqa: F401
 
     errors = {}
     for sm in msg["systems"]:

@@ -84,8 +84,9 @@ def _find_build_script() -> Path | None:
 
 def controller_fmu(name: str, spec: TuneSpec, out: Path) -> Path:
     """The FMU of a controller named in a spec: an .fmu path, a controller .toml (built into
-    ``out/fmus`` once per TOML content, pythonfmu kind), or a preset FMU name in fmu_dir
-    (built there when a standard FMU is missing, as ``cosim sweep`` does)."""
+    ``out/fmus`` once per TOML content: the native kind, FMI 2.0, where the host has gcc, else
+    the pythonfmu kind; both kinds of one TOML behave the same), or a preset FMU name in
+    fmu_dir (built there when a standard FMU is missing, as ``cosim sweep`` does)."""
     from ..campaign.values import _ensure_fmus
 
     if name.lower().endswith(".fmu"):
@@ -93,13 +94,15 @@ def controller_fmu(name: str, spec: TuneSpec, out: Path) -> Path:
     if name.lower().endswith(".toml"):
         data = Path(name).read_bytes()
         tag = "Tuned" + hashlib.sha256(data).hexdigest()[:10]
-        path = out / "fmus" / f"{tag}.fmu"
+        native = shutil.which("gcc") is not None
+        path = out / "fmus" / ("native" if native else "") / f"{tag}.fmu"
         if not path.is_file():
             script = _find_build_script()
             if script is None:
                 raise TuneError(f"building {name} needs build_fmus.py (not found)")
+            kind = ["--native", "--fmi", "2"] if native else []
             proc = subprocess.run([sys.executable, str(script), "--config", name, "--name",
-                                   tag, "--out", str(out / "fmus"), "--no-reference"],
+                                   tag, "--out", str(out / "fmus"), "--no-reference", *kind],
                                   capture_output=True, text=True)
             if proc.returncode:
                 last = (proc.stderr.strip().splitlines() or ["no message"])[-1]

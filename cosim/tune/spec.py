@@ -25,7 +25,7 @@ import hashlib
 import math
 import os
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -271,6 +271,12 @@ def parse_tune_spec(raw: dict[str, Any], source: Path) -> TuneSpec:
         if not p.is_file():
             raise TuneError(f"spec: [tune] controller = {controller!r}: {p} not found")
         controller = str(p)
+    goal = _goal(_table(t, "goal"))
+    if goal.baseline is not None and goal.baseline.lower().endswith((".toml", ".fmu")):
+        p = _path(goal.baseline, base)
+        if not p.is_file():
+            raise TuneError(f"spec: [tune.goal] baseline = {goal.baseline!r}: {p} not found")
+        goal = replace(goal, baseline=str(p))
     stop = _num("[tune] stop_time", t.get("stop_time", 10.0), 0.0, open_lo=True)
     step = _num("[tune] step", t.get("step", 1e-3), 0.0, open_lo=True)
     ss_start = _num("[tune] ss_start", t.get("ss_start", 0.25 * stop), 0.0)
@@ -304,7 +310,7 @@ def parse_tune_spec(raw: dict[str, Any], source: Path) -> TuneSpec:
                                                     7 * 86400, open_lo=True),
         space=_space(_table(t, "space")), fixed=_table(t, "fixed"),
         random=_table(t, "random"), derived=_table(t, "derived"),
-        sensor=_sensor(_table(t, "sensor")), goal=_goal(_table(t, "goal")),
+        sensor=_sensor(_table(t, "sensor")), goal=goal,
         metrics=_table(t, "metrics"), spec_hash="", raw=dict(raw))
     if spec.paper and spec.metrics:
         raise TuneError("spec: [tune.metrics] applies to an SSP system (the paper loop's are "
