@@ -283,3 +283,90 @@ def test_the_readme_tuning_of_a_second_plant_runs_as_written(tmp_path):
     val = _csv(out / "validation.csv")
     assert {r["controller"].split(" ")[0] for r in val} == {"tuned", "start", "baseline"}
     assert "fstc.toml" in (out / "report.md").read_text()
+
+
+class _StubEvaluator:
+    """run_search's view of an Evaluator without dask: each run's metrics a fixed function of
+    the trial's values; records how many submitted batches are in flight; ``stop_at``: the
+    collect call that raises KeyboardInterrupt (an interruption while runs are in flight)."""
+
+    def __init__(self, spec, stop_at: int | None = None):
+        from cosim.tune.evaluate import Draw
+
+        self.spec, self.stop_at = spec, stop_at
+        self.channels = {"error": ["e[1]", "e[2]"]}
+        self.search = [Draw(0, {}, {}, 1), Draw(1, {}, {}, 2)]
+        self.flight = self.most = self.collects = self.released = 0
+
+    def check_values(self, values):
+        pass
+
+    def n_workers(self):
+        return 1
+
+    def run(self, jobs):
+        return self.collect(self.submit(jobs))
+
+    def submit(self, jobs):
+        self.flight += 1
+        self.most = max(self.most, self.flight)
+        stub = self
+
+        class P:
+            def release(self):
+                stub.released += 1
+
+        p = P()
+        p.jobs = list(jobs)
+        return p
+
+    def collect(self, pending):
+        self.collects += 1
+        if self.collects == self.stop_at:
+            raise KeyboardInterrupt
+        self.flight -= 1
+        rows = []
+        for _, d, values in pending.jobs:
+            lam = values.get("lambda[1]", 5.0)
+            e = 0.01 * (1 + d.index) / lam
+            rows.append({"status": "bounded", **{f"{k}[{i}]": v for i in (1, 2) for k, v in
+                         (("rms_e_ss", e), ("chattering_ss", lam / 10),
+                          ("tv_u_per_s_ss", lam))}})
+        return rows
+
+
+def test_the_search_keeps_two_batches_in_flight_deterministically_and_resumes(tmp_path):
+    """run_search with a stub evaluator: never more than two batches submitted and unread;
+    the same seed gives the same trials from run to run; an interruption leaves
+    the trials in flight RUNNING (their futures released) and --resume asks them again."""
+    import optuna
+
+    from cosim.tune.search import open_study, run_search, trial_records
+    from cosim.tune.space import Dimension
+
+    spec = load_tune_spec(_folder(tmp_path) / "spec.toml")
+    dims = [Dimension("lambda[1]", "lam", 2.0, 20.0, True, 5.0)]
+    params = []
+    for k in range(2):
+        out = tmp_path / f"s{k}"
+        out.mkdir()
+        study = open_study(out, spec, dims, 2, False, {"tuned": "h"})
+        ev = _StubEvaluator(spec)
+        timing = run_search(study, ev, dims, 7, 2, quiet=True)
+        assert timing["trials_run"] == 7 and ev.most == 2 and ev.flight == 0
+        params.append([r["params"]["lambda[1]"] for r in trial_records(study)])
+    assert params[0] == params[1] and params[0][0] == 5.0 and len(set(params[0])) == 7
+    out = tmp_path / "cut"
+    out.mkdir()
+    study = open_study(out, spec, dims, 2, False, {"tuned": "h"})
+    ev = _StubEvaluator(spec, stop_at=3)  # the baseline's collect, then the first batch's
+    with pytest.raises(KeyboardInterrupt):
+        run_search(study, ev, dims, 7, 2, quiet=True)
+    running = study.get_trials(states=(optuna.trial.TrialState.RUNNING,))
+    assert len(running) == 4 and ev.released == 1  # the batch read when cut, the next one
+    study = open_study(out, spec, dims, 2, True, {"tuned": "h"})
+    run_search(study, _StubEvaluator(spec), dims, 7, 2, quiet=True)
+    complete = [t for t in study.get_trials() if t.state == optuna.trial.TrialState.COMPLETE]
+    assert len(complete) == 7
+    again = {t.user_attrs.get("requeued_from") for t in complete} - {None}
+    assert again == {t.number for t in running}

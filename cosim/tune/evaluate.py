@@ -176,6 +176,22 @@ def _sensor_fixed(spec: TuneSpec, sensor_md: Any | None) -> dict[str, Any]:
     return out
 
 
+@dataclass
+class Pending:
+    """Submitted jobs whose rows :meth:`Evaluator.collect` has not read yet."""
+
+    jobs: list
+    futures: list
+    ids: list
+    params: list
+
+    def release(self) -> None:
+        """Drop the futures (cancels tasks not yet run)."""
+        for f in self.futures:
+            f.release()
+        self.futures = []
+
+
 class Evaluator:
     """Runs controllers over the search and validation draws on a dask client.
 
@@ -285,8 +301,11 @@ class Evaluator:
     def run(self, jobs: Sequence[tuple[str, Draw, Mapping[str, Any]]]) -> list[dict[str, Any]]:
         """Run ``(system key, draw, controller values)`` jobs as one batch of tasks; the
         flattened rows (metrics per channel, status) in the jobs' order."""
-        from distributed import wait
+        return self.collect(self.submit(jobs))
 
+    def submit(self, jobs: Sequence[tuple[str, Draw, Mapping[str, Any]]]) -> Pending:
+        """Submit ``jobs`` as tasks and return at once; :meth:`collect` waits for their rows
+        (the search keeps the next trials running while it records the last ones)."""
         comp = self.spec.controller_component
         n = len(jobs)
         ids = list(range(self._run_id, self._run_id + n))
@@ -298,10 +317,18 @@ class Evaluator:
                                   params, [self.settings] * n,
                                   key=[f"cosim-tune-{self.key[:10]}-{nonce}-{i}" for i in ids],
                                   pure=False, retries=0)
+        return Pending(list(jobs), futures, ids, params)
+
+    def collect(self, pending: Pending) -> list[dict[str, Any]]:
+        """Wait for the tasks of ``pending``; their flattened rows in the jobs' order (a task
+        that raised, e.g. KilledWorker, is a failed row). The futures are released."""
+        from distributed import wait
+
         try:
-            wait(futures)
+            wait(pending.futures)
             rows = []
-            for (key, d, _), fut, rid, prm in zip(jobs, futures, ids, params):
+            for (key, d, _), fut, rid, prm in zip(pending.jobs, pending.futures, pending.ids,
+                                                  pending.params):
                 try:
                     raw = fut.result()
                 except Exception as e:  # KilledWorker, a worker-side bug
@@ -310,6 +337,5 @@ class Evaluator:
                 run = RunSpec(rid, key, dict(d.inputs), prm)
                 rows.append(flatten_row(run, raw, self.cspec))
         finally:
-            for f in futures:
-                f.release()
+            pending.release()
         return rows

@@ -2,11 +2,12 @@
 
 The study lives in ``DIR/study.db`` (optuna's RDB storage on SQLite): every finished trial,
 its parameters, its per-draw metrics (user attributes), the baseline's runs and the
-validation are in it, so an interrupted tuning loses nothing but the runs of the batch in
-flight: ``--resume`` marks that batch's trials failed and asks for their parameters again.
+validation are in it, so an interrupted tuning loses nothing but the runs of the batches in
+flight: ``--resume`` marks their trials failed and asks for their parameters again.
 Trials go in batches (``[tune] batch``, default enough trials to keep the workers busy), every
-trial's draws as one set of tasks on the dask cluster; TPE runs with the constant liar so the
-trials of a batch differ, CMA-ES starts from the controller's own values. The first trial is
+trial's draws as one set of tasks on the dask cluster, two batches in flight; TPE runs with
+the constant liar so the trials in flight differ, CMA-ES starts from the controller's own
+values. The first trial is
 the starting controller itself (its values clipped into the ranges).
 """
 
@@ -40,7 +41,7 @@ def make_sampler(spec: TuneSpec, dims: Sequence[Dimension], batch: int) -> Any:
     if spec.sampler == "random":
         return optuna.samplers.RandomSampler(seed=spec.seed)
     return optuna.samplers.TPESampler(seed=spec.seed, multivariate=True,
-                                      constant_liar=batch > 1,
+                                      constant_liar=True,  # trials in flight (run_search)
                                       n_startup_trials=min(10, max(2, spec.trials // 5)))
 
 
@@ -128,11 +129,21 @@ def _complete(study: Any) -> int:
     return len(study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,)))
 
 
+#: Seconds between two checkpoints (``trials.csv``) during the search.
+CHECKPOINT_S = 5.0
+
+
 def run_search(study: Any, ev: Evaluator, dims: Sequence[Dimension], trials: int,
                batch: int, quiet: bool = False,
                on_batch: Callable[[], None] | None = None) -> dict[str, Any]:
     """Ask, evaluate and tell trials in batches until ``trials`` are complete; returns the
-    timing of this call (trials run, seconds, trials per minute)."""
+    timing of this call (trials run, seconds, trials per minute).
+
+    Two batches are in flight: the next batch is asked and submitted before the runs of the
+    current one are read and told, so the workers run while this process records (optuna's
+    storage costs tens of ms per trial). The order of asks and tells does not depend on
+    timing, so a seed gives the same trials. ``on_batch`` (the ``trials.csv`` checkpoint) is
+    called at most every :data:`CHECKPOINT_S` seconds and after the last batch."""
     spec = ev.spec
     n = len(ev.channels["error"])
     base = baseline_rows(study, ev, ev.search, "baseline_search")
@@ -140,31 +151,49 @@ def run_search(study: Any, ev: Evaluator, dims: Sequence[Dimension], trials: int
     done = _complete(study)
     bar = _bar(trials, done, quiet)
     t0 = time.perf_counter()
+    last_checkpoint = t0
     ran = 0
+    flight: list[tuple[list[Any], Any]] = []
+    asked = done
+
+    def submit() -> None:
+        nonlocal asked
+        k = min(batch, trials - asked)
+        if k <= 0:
+            return
+        group = [study.ask(dist) for _ in range(k)]
+        asked += k
+        jobs = []
+        for t in group:
+            values = {d.name: float(t.params[d.name]) for d in dims}
+            ev.check_values(values)
+            jobs += [(TUNED, d, values) for d in ev.search]
+        flight.append((group, ev.submit(jobs)))
+
     try:
-        while done < trials:
-            k = min(batch, trials - done)
-            asked = [study.ask(dist) for _ in range(k)]
-            jobs = []
-            for t in asked:
-                values = {d.name: float(t.params[d.name]) for d in dims}
-                ev.check_values(values)
-                jobs += [(TUNED, d, values) for d in ev.search]
-            rows = ev.run(jobs)
-            for j, t in enumerate(asked):
+        submit()
+        while flight:
+            submit()  # the next batch runs while this one is recorded
+            group, pending = flight.pop(0)
+            rows = ev.collect(pending)
+            for j, t in enumerate(group):
                 mine = rows[j * len(ev.search):(j + 1) * len(ev.search)]
                 meas = [draw_measures(r, b, spec.goal, n) for r, b in zip(mine, base)]
                 sc = score_trial(meas, spec.goal)
                 t.set_user_attr("draws", [_compact(r, n) for r in mine])
                 t.set_user_attr("score", _json_safe(sc))
                 study.tell(t, sc["objective"])
-            done += k
-            ran += k
+            done += len(group)
+            ran += len(group)
             if bar is not None:
-                bar.update(k)
-            if on_batch is not None:
+                bar.update(len(group))
+            now = time.perf_counter()
+            if on_batch is not None and (now - last_checkpoint >= CHECKPOINT_S or not flight):
                 on_batch()
+                last_checkpoint = now
     finally:
+        for _, pending in flight:  # interrupted: these trials stay RUNNING (resume requeues)
+            pending.release()
         if bar is not None:
             bar.close()
     dt = time.perf_counter() - t0
