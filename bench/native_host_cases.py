@@ -102,9 +102,9 @@ def _support():
     return _native_support
 
 
-def bench_c_loop(workdir: Path, t_end: float = 20.0, h: float = 1e-3,
-                 repeats: int = 5) -> dict[str, Any]:
-    """The C host on the native FMUs: stepping loop (host clock) and whole process."""
+def _c_host(workdir: Path, t_end: float, h: float) -> tuple[Path, Any]:
+    """The native paper SSP and a function running the C host once over ``t_end`` on it
+    (its result: ``wall_s``, ``cpu_s`` of the stepping loop; RuntimeError when it fails)."""
     from bench.master_cases import paper_ssp
 
     ns = _support()
@@ -113,13 +113,25 @@ def bench_c_loop(workdir: Path, t_end: float = 20.0, h: float = 1e-3,
     host = ns.compile_host(workdir / "c_host")
     plan = workdir / "c_loop_plan.txt"
     ns.write_plan(plan, ssp, steps=int(round(t_end / h)), step=h)
+
+    def run() -> Any:
+        r = ns.run_host([host], plan, timeout=120)
+        if r.returncode != 0:
+            raise RuntimeError(f"C host failed: {r.stderr[-2000:]}")
+        return r
+
+    return ssp, run
+
+
+def bench_c_loop(workdir: Path, t_end: float = 20.0, h: float = 1e-3,
+                 repeats: int = 5) -> dict[str, Any]:
+    """The C host on the native FMUs: stepping loop (host clock) and whole process."""
+    _, run_host = _c_host(workdir, t_end, h)
     loop, cpu, proc = [], [], []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        r = ns.run_host([host], plan, timeout=120)
+        r = run_host()
         proc.append(time.perf_counter() - t0)
-        if r.returncode != 0:
-            raise RuntimeError(f"C host failed: {r.stderr[-2000:]}")
         loop.append(r.wall_s)
         cpu.append(r.cpu_s)
     periods = int(round(t_end / h))
@@ -134,22 +146,12 @@ def bench_master_loops(workdir: Path, t_end: float = 20.0, h: float = 1e-3,
                        repeats: int = 5) -> dict[str, Any]:
     """The native paper run under this master, C loop and Python loop, and in the C host,
     interleaved (medians; processor times of ``Master.run`` and of the host's stepping loop)."""
-    from bench.master_cases import paper_ssp
-
-    ns = _support()
-    workdir = Path(workdir)
-    ssp = paper_ssp(workdir / "paper_native", "IT2-AFSTC", native_fmu_dir(workdir))
-    host = ns.compile_host(workdir / "c_host")
-    plan = workdir / "c_loop_plan.txt"
-    ns.write_plan(plan, ssp, steps=int(round(t_end / h)), step=h)
+    ssp, run_host = _c_host(workdir, t_end, h)
     cpu: dict[str, list[float]] = {"c": [], "python": [], "host": []}
     for _ in range(repeats):
         for loop in ("c", "python"):
             cpu[loop].append(_master_wall(ssp, t_end, h, loop)[1])
-        r = ns.run_host([host], plan, timeout=120)
-        if r.returncode != 0:
-            raise RuntimeError(f"C host failed: {r.stderr[-2000:]}")
-        cpu["host"].append(r.cpu_s)
+        cpu["host"].append(run_host().cpu_s)
     med = {k: statistics.median(v) for k, v in cpu.items()}
     return {"c_loop_cpu_s": round(med["c"], 4), "python_loop_cpu_s": round(med["python"], 4),
             "c_host_cpu_s": round(med["host"], 4),

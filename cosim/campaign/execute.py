@@ -219,14 +219,17 @@ def _died_row(e: ChildDied, where: tuple[int, int], start: Mapping[str, Any],
             "steps": k if start else 0, "sim_s": math.nan, "metrics": None}
 
 
-def _progress(total: int, initial: int, quiet: bool):
+def progress_bar(total: int, initial: int, quiet: bool, unit: str = "run",
+                 desc: str = "sweep") -> Any:
+    """A tqdm bar on stderr (shown on a terminal only), or None when ``quiet`` or without
+    tqdm; shared by ``cosim sweep`` (runs) and ``cosim tune`` (trials)."""
     if quiet:
         return None
     try:
         from tqdm import tqdm
     except ImportError:  # pragma: no cover
         return None
-    return tqdm(total=total, initial=initial, unit="run", desc="sweep", file=sys.stderr,
+    return tqdm(total=total, initial=initial, unit=unit, desc=desc, file=sys.stderr,
                 disable=not sys.stderr.isatty())
 
 
@@ -541,7 +544,7 @@ def _execute(client: Any, spec: CampaignSpec, todo: list[RunSpec],
                          key=[f"cosim-run-{ckey[:10]}-{nonce}-{r.run_id}" for r in todo],
                          pure=False, retries=0)
     by_key = {f.key: r for f, r in zip(futures, todo)}
-    bar = _progress(n_total, n_done, quiet)
+    bar = progress_bar(n_total, n_done, quiet)
     rows = []
     try:
         with open(csv_path, "a", newline="", encoding="utf-8") as f:

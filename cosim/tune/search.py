@@ -14,12 +14,12 @@ the starting controller itself (its values clipped into the ranges).
 from __future__ import annotations
 
 import math
-import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from ..campaign.execute import progress_bar
 from .evaluate import BASELINE, TUNED, Draw, Evaluator
 from .score import DRAW_KEYS, draw_measures, score_trial
 from .space import Dimension
@@ -149,7 +149,7 @@ def run_search(study: Any, ev: Evaluator, dims: Sequence[Dimension], trials: int
     base = baseline_rows(study, ev, ev.search, "baseline_search")
     dist = _distributions(dims)
     done = _complete(study)
-    bar = _bar(trials, done, quiet)
+    bar = progress_bar(trials, done, quiet, unit="trial", desc="tune")
     t0 = time.perf_counter()
     last_checkpoint = t0
     ran = 0
@@ -209,17 +209,6 @@ def _json_safe(d: Mapping[str, Any]) -> dict[str, Any]:
             v = "inf" if v > 0 else ("-inf" if v < 0 else "nan")
         out[k] = v
     return out
-
-
-def _bar(total: int, initial: int, quiet: bool) -> Any:
-    if quiet:
-        return None
-    try:
-        from tqdm import tqdm
-    except ImportError:  # pragma: no cover
-        return None
-    return tqdm(total=total, initial=initial, unit="trial", desc="tune", file=sys.stderr,
-                disable=not sys.stderr.isatty())
 
 
 def trial_records(study: Any) -> list[dict[str, Any]]:

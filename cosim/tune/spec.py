@@ -266,17 +266,11 @@ def parse_tune_spec(raw: dict[str, Any], source: Path) -> TuneSpec:
     if not isinstance(controller, str) or not controller:
         raise TuneError(f"spec: [tune] controller = {controller!r}: a preset FMU name "
                         "(IT2AFSTC, FSTC, IT2AFSTCsmooth, ...), an .fmu or a controller .toml")
-    if controller.lower().endswith((".toml", ".fmu")):
-        p = _path(controller, base)
-        if not p.is_file():
-            raise TuneError(f"spec: [tune] controller = {controller!r}: {p} not found")
-        controller = str(p)
+    controller = _controller_file("[tune] controller", controller, base)
     goal = _goal(_table(t, "goal"))
-    if goal.baseline is not None and goal.baseline.lower().endswith((".toml", ".fmu")):
-        p = _path(goal.baseline, base)
-        if not p.is_file():
-            raise TuneError(f"spec: [tune.goal] baseline = {goal.baseline!r}: {p} not found")
-        goal = replace(goal, baseline=str(p))
+    if goal.baseline is not None:
+        goal = replace(goal, baseline=_controller_file("[tune.goal] baseline", goal.baseline,
+                                                       base))
     stop = _num("[tune] stop_time", t.get("stop_time", 10.0), 0.0, open_lo=True)
     step = _num("[tune] step", t.get("step", 1e-3), 0.0, open_lo=True)
     ss_start = _num("[tune] ss_start", t.get("ss_start", 0.25 * stop), 0.0)
@@ -325,6 +319,17 @@ def parse_tune_spec(raw: dict[str, Any], source: Path) -> TuneSpec:
     hashed = {k: v for k, v in t.items() if k not in ("trials", "validation_draws")}
     spec.spec_hash = hashlib.sha256(canonical(hashed).encode()).hexdigest()
     return spec
+
+
+def _controller_file(key: str, value: str, base: Path) -> str:
+    """A controller named by a ``.toml`` or ``.fmu`` path: made absolute against the spec's
+    folder and required to exist; a preset name is returned as it is."""
+    if not value.lower().endswith((".toml", ".fmu")):
+        return value
+    p = _path(value, base)
+    if not p.is_file():
+        raise TuneError(f"spec: {key} = {value!r}: {p} not found")
+    return str(p)
 
 
 def _path(value: str, base: Path) -> Path:
