@@ -82,6 +82,12 @@ class ControllerConfig:
         :mod:`fmu_controller.differentiator`.
     diff_lipschitz : ``L > 0`` of the differentiator, a bound of ``|x''|`` (1/s^2 units of x).
     vel_tau : time constant (s) of the velocity low-pass, > 0.
+    err_tau : time constant (s) of a first-order low-pass of the tracking errors
+        ``e^(m) = x_d^(m) - x^(m)`` (every ``m < n``) before the sliding surface (eq. 7), the
+        term ``delta`` of eq. 11 and the gain systems' input (beyond the paper; 0 = off, as
+        published). The reference is exact and the error slow, so the filter takes the
+        measurement noise out of ``s`` at a lag of the error's own dynamics only, where a
+        low-pass of the measured ``x`` would lag the whole trajectory.
     on_invalid : ``"raise"`` (a non-finite measurement raises ValueError) or ``"hold"`` (the step
         returns the last u and leaves the state untouched).
     """
@@ -121,6 +127,7 @@ class ControllerConfig:
     velocity: str = "measured"
     diff_lipschitz: float = 50.0
     vel_tau: float = 0.01
+    err_tau: float = 0.0
     on_invalid: str = "raise"
 
     def __post_init__(self) -> None:
@@ -444,6 +451,8 @@ def _validate(c: ControllerConfig) -> None:
         v = getattr(c, fld)
         if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
             fail(fld, "a number > 0")
+    if not (isinstance(c.err_tau, int | float) and math.isfinite(c.err_tau) and c.err_tau >= 0):
+        fail("err_tau", "a number >= 0")
     for fld in ("theta_bound", "u_max"):
         v = getattr(c, fld)
         if v is not None and not (math.isfinite(v) and v > 0):

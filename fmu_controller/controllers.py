@@ -168,7 +168,7 @@ class Controller:
 
     def reset(self) -> None:
         """Back to the freshly constructed state (initial thetas, zero integrators, no clock)."""
-        p, k = self.p, self.k
+        n, p, k = self.n, self.p, self.k
         self.theta = self.bank.theta0.copy()
         self._rate = np.zeros_like(self.theta)
         self.t = None  # time of the last step
@@ -180,6 +180,7 @@ class Controller:
         self._vel0 = [0.0] * p
         self._vel1 = [0.0] * p
         self._x_prev = [0.0] * p
+        self._err_f = [0.0] * (n * p)  # the filtered errors (err_tau > 0)
         self._u = [0.0] * k
         self._s = [0.0] * p
         self._e = [0.0] * p
@@ -189,7 +190,7 @@ class Controller:
                                              compute_uv=False)[-1])
         self.clipped_count = 0
 
-    _LISTS = ("_z", "_sign_s", "_vel0", "_vel1", "_x_prev", "_u", "_s", "_e", "_y")
+    _LISTS = ("_z", "_sign_s", "_vel0", "_vel1", "_x_prev", "_err_f", "_u", "_s", "_e", "_y")
 
     def first_non_finite(self) -> tuple[str, float] | None:
         """``(quantity, value)`` of the first learned quantity or output that is not finite
@@ -199,7 +200,7 @@ class Controller:
         for name, arr in (("theta", self.theta), ("rate", self._rate)):
             if not np.isfinite(arr).all():
                 return name, float(arr.flat[int(np.argmin(np.isfinite(arr)))])
-        for name in ("_z", "_vel0", "_vel1", "_x_prev", "_u", "_s", "_e", "_y"):
+        for name in ("_z", "_vel0", "_vel1", "_x_prev", "_err_f", "_u", "_s", "_e", "_y"):
             for x in getattr(self, name):
                 if not math.isfinite(x):
                     return name.lstrip("_"), float(x)
@@ -349,6 +350,8 @@ class Controller:
         z = [zi + dt * si for zi, si in zip(self._z, self._sign_s)]
 
         err = [r - xi for r, xi in zip(ref, x)]  # e^(m)_i = x_d^(m)_i - x^(m)_i, m < n
+        if cfg.err_tau > 0 and self.t is not None:  # the error low-pass starts at e(t_0)
+            err = [lowpass_step(f, ei, cfg.err_tau, dt) for f, ei in zip(self._err_f, err)]
         s = [sum([w * err[j] for w, j in terms]) for terms in self._s_terms]
         delta = [sum([w * err[j] for w, j in terms]) for terms in self._delta_terms]
         dz = cfg.dead_zone
@@ -384,6 +387,8 @@ class Controller:
             rate -= cfg.leakage * (theta - self.bank.theta0)
 
         self.theta, self._rate, self._z = theta, rate, z
+        if cfg.err_tau > 0:
+            self._err_f = err
         if self._phi_on:
             self._sign_s = z_integrand(s, self._phi)
         else:

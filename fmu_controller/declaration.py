@@ -311,6 +311,14 @@ def _parameters(cfg, iface: Interface) -> list[dict]:
         out.append(var(name, "Real", "parameter", float(sc[i]),
                        unit=iface.state_units[(n - 1) * p + i],
                        description=f"centre of the universe of s_{i + 1} (0: [-r, r])"))
+    # last, so every earlier value reference stays as recorded before them (issue 22)
+    out.append(var("err_tau", "Real", "parameter", float(cfg.err_tau), unit="s", min=0.0,
+                   description="time constant of the low-pass of the tracking errors before s "
+                               "and delta; 0 = off, as published (beyond the paper), >= 0"))
+    out.append(var("leakage", "Real", "parameter", float(cfg.leakage), unit="1/s", min=0.0,
+                   description="sigma-modification of every adaptation law towards the initial "
+                               "estimate, theta' = law - leakage (theta - theta0); 0 = off, as "
+                               "published (beyond the paper), >= 0"))
     return out
 
 

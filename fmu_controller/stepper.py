@@ -53,6 +53,8 @@ def _option_changes(cfg, v: dict[str, Any]) -> dict[str, Any]:
     changes["velocity"] = vel
     changes["vel_tau"] = _real(v, "vel_tau", True)
     changes["diff_lipschitz"] = _real(v, "diff_lipschitz", True)
+    changes["err_tau"] = _real(v, "err_tau", False)
+    changes["leakage"] = _real(v, "leakage", False)
     return changes
 
 

@@ -65,7 +65,8 @@ def flat_params(c: ControllerConfig) -> list[float]:
             + _vec(c.state_radius, c.n * p) + _vec(c.s_radius, p)
             + _vec(c.state_centre or (), c.n * p) + _vec(c.s_centre or (), p)
             + _vec(c.phi_values, p) + [float(c.g_floor), float(c.vel_tau),
-                                       float(c.diff_lipschitz)])
+                                       float(c.diff_lipschitz), float(c.err_tau),
+                                       float(c.leakage)])
 
 
 def velocity_code(c: ControllerConfig) -> int:
@@ -128,11 +129,11 @@ class NativeController:
                                                     ("gain_a", ga), ("gain_b", gb), ("z", z),
                                                     ("sign_s", sg), ("theta", th), ("rate", rt),
                                                     ("xi", xi), ("theta0", th0))}
-        vel = (ctypes.c_double * (3 * p))()
+        vel = (ctypes.c_double * (3 * p + self.n * p))()
         self.lib.shim_vel_out(self.buf, vel)
         out.update(t=sc[0], has_t=bool(sc[1]), sigma_min=sc[2], clipped_count=int(sc[3]),
                    steps=int(sc[4]), vel0=np.array(vel[:p]), vel1=np.array(vel[p:2 * p]),
-                   x_prev=np.array(vel[2 * p:]))
+                   x_prev=np.array(vel[2 * p:3 * p]), err_f=np.array(vel[3 * p:]))
         return out
 
     def copy_state_from(self, ctrl, warm: bool = True) -> None:
@@ -152,7 +153,7 @@ class NativeController:
                     flat[2 * off + mr: 2 * off + 2 * mr] = m[1, off: off + mr]
             self._mask_buf = (ctypes.c_ubyte * flat.size)(*flat.tolist())
             mask_arg = ctypes.cast(self._mask_buf, ctypes.c_void_p)
-        vel = list(ctrl._vel0) + list(ctrl._vel1) + list(ctrl._x_prev)
+        vel = list(ctrl._vel0) + list(ctrl._vel1) + list(ctrl._x_prev) + list(ctrl._err_f)
         self.lib.shim_set_state(self.buf, _arr(ctrl.theta), _arr(ctrl._rate), _arr(ctrl._z),
                                 _arr(ctrl._sign_s), _arr(vel),
                                 0.0 if ctrl.t is None else float(ctrl.t),

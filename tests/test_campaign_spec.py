@@ -73,6 +73,37 @@ def test_unpaired_draws_use_one_child_per_run(fmu_dir):
     assert [r.inputs for r in runs] == [r.inputs for r in again]
 
 
+@pytest.mark.parametrize("paired", [True, False])
+def test_latin_hypercube_draws_put_one_draw_in_each_stratum(fmu_dir, paired):
+    """``draw_sampling = "lhs"``: with n draws, each variable has one draw in each of its n
+    equal-probability strata (uniform, loguniform and normal alike), the same for a seed
+    and, paired, the same at every grid point; independent draws do not stratify."""
+    from statistics import NormalDist
+
+    def strata(runs, n):
+        cdf = {"Arm.q0[1]": lambda x: (x + 1.0) / 2.0,
+               "k": lambda x: np.log(x / 0.5) / np.log(3.0 / 0.5),
+               "Arm.d_freq": NormalDist(2.0, 0.1).cdf}
+        return {name: sorted(int(f(r.inputs[name]) * n) for r in runs)
+                for name, f in cdf.items()}
+
+    raw = _spec(fmu_dir)
+    raw["campaign"].update(samples=8, paired=paired, draw_sampling="lhs")
+    runs = expand_runs(parse_spec(raw))
+    for g in (runs[:8], runs[8:]):
+        assert all(v == list(range(8)) for v in strata(g, 8).values())
+    assert [r.inputs for r in runs] == [r.inputs for r in expand_runs(parse_spec(raw))]
+    same = [a.inputs["k"] == b.inputs["k"] for a, b in zip(runs[:8], runs[8:])]
+    assert all(same) if paired else not any(same)
+    assert runs[0].params["Arm.d_amp[1]"] == pytest.approx(0.6 * runs[0].inputs["k"])
+    raw["campaign"]["draw_sampling"] = "random"
+    assert any(v != list(range(8)) for v in strata(expand_runs(parse_spec(raw))[:8], 8).values())
+    raw["campaign"]["draw_sampling"] = "sobol"
+    with pytest.raises(CampaignError, match="campaign.draw_sampling = 'sobol': expected one of "
+                                            "random, lhs"):
+        parse_spec(raw)
+
+
 def test_zip_and_linspace_grid(fmu_dir):
     raw = _spec(fmu_dir, grid={"mode": "zip", "Controller.gamma_a[1]": [1.0, 2.0, 3.0],
                                "Controller.gamma_a[2]": {"linspace": [10.0, 30.0, 3]}},
@@ -187,11 +218,12 @@ def test_cli_check_and_bad_name_exit_code(tmp_path, fmu_dir, capsys):
 
 
 def _campaign_specs() -> list[str]:
-    """The shipped campaign specs (a tuning spec, with its [tune] table, is test_tune's)."""
+    """The shipped campaign specs (a tuning spec, with its [tune] table, is test_tune's; a
+    controller TOML, with its [controller] table, test_controller_toml's)."""
     import tomllib
 
     return sorted(p.name for p in SPECS.glob("*.toml")
-                  if "tune" not in tomllib.loads(p.read_text()))
+                  if not {"tune", "controller"} & set(tomllib.loads(p.read_text())))
 
 
 @pytest.mark.parametrize("name", _campaign_specs())

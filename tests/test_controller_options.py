@@ -257,6 +257,25 @@ def test_controller_uses_the_velocity_estimate(velocity):
                                rtol=1e-12)
 
 
+def test_controller_filters_the_errors():
+    """err_tau: s is built from the low-passed errors e^(m) (first step: the raw error), after
+    the velocity option; the paper's run is unchanged at err_tau = 0 (the default)."""
+    h, tau = 1e-3, 0.02
+    ctrl = make_controller(paper_config("IT2-AFSTC").replace(err_tau=tau))
+    x0 = np.array([0.1, 0.9, 0.5, -0.2])
+    x1 = np.array([0.1005, 0.8998, 0.7, -0.1])
+    lam = np.array([5.0, 6.0])
+    e0 = ref_at(0.0)[:4] - x0
+    ctrl.step(0.0, x0, ref_at(0.0))
+    np.testing.assert_allclose(ctrl.s, e0[2:] + lam * e0[:2], rtol=1e-13)
+    ctrl.step(h, x1, ref_at(h))
+    e1 = np.array([lowpass_step(a, b, tau, h) for a, b in zip(e0, ref_at(h)[:4] - x1)])
+    np.testing.assert_allclose(ctrl.s, e1[2:] + lam * e1[:2], rtol=1e-12)
+    np.testing.assert_allclose(ctrl.e, e1[:2], rtol=1e-12)
+    with pytest.raises(ValueError, match="^err_tau: expected a number >= 0"):
+        paper_config("IT2-AFSTC").replace(err_tau=-1e-3)
+
+
 def test_velocity_options_validated():
     with pytest.raises(ValueError, match="^velocity: expected one of"):
         paper_config("IT2-AFSTC").replace(velocity="kalman")

@@ -34,7 +34,8 @@ EXAMPLES = sorted((ROOT / "examples").glob("*.toml")) + [
     ROOT / "examples" / "my_plant" / "controller.toml",  # the tutorial's (README)
     ROOT / "examples" / "my_plant" / "fstc.toml",  # its baseline for tune.toml
     ROOT / "examples" / "two_mass" / "controller.toml",
-    ROOT / "examples" / "two_mass" / "fstc.toml"]
+    ROOT / "examples" / "two_mass" / "fstc.toml"] + sorted(  # the arm's tuning starts, results
+    p for p in (ROOT / "cosim" / "specs").glob("*.toml") if "[controller]" in p.read_text())
 HALF_PI = math.pi / 2
 
 

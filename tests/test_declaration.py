@@ -6,7 +6,8 @@ max and description, the DefaultExperiment, the ModelStructure, the units) of ev
 FMU and of the example TOML's controller and reference, read from the FMUs the code *before*
 the declarations built (pythonfmu FMI 2.0, native FMI 2.0 and 3.0). Today's renderings from
 the declarations must equal them variable by variable, except the two standalone defaults of
-TwoLinkArm (the nominal arm: ``mass_variation``, ``disturbance`` false).
+TwoLinkArm (the nominal arm: ``mass_variation``, ``disturbance`` false) and the parameters
+added since, last in every controller (:data:`ADDED`), so no recorded value reference moved.
 """
 
 from __future__ import annotations
@@ -32,6 +33,9 @@ TOML = tomllib.loads(EXAMPLE_TOML.read_text())
 #: The only intended changes: TwoLinkArm alone is the nominal arm (see fmu_plant.declaration).
 CHANGED = {("TwoLinkArm", "mass_variation"): {"start": False},
            ("TwoLinkArm", "disturbance"): {"start": False}}
+#: Parameters added to every controller FMU since the recording, in order (issue 22: the
+#: low-pass of the tracking errors, the leakage that was built in before).
+ADDED = ("err_tau", "leakage")
 
 
 def _golden(key: str) -> dict:
@@ -44,7 +48,10 @@ def _golden(key: str) -> dict:
 
 
 def _compare(got: dict, want: dict) -> None:
-    assert len(got["variables"]) == len(want["variables"])
+    controller = any(v["name"] == "lambda[1]" for v in want["variables"])
+    added = [v["name"] for v in got["variables"][len(want["variables"]):]]
+    assert added == (list(ADDED) if controller else [])
+    assert len(got["variables"]) == len(want["variables"]) + len(added)
     for g, w in zip(got["variables"], want["variables"]):
         keys = [k for k in w if k != "description" or (got["model"], w["name"]) not in CHANGED]
         assert {k: g[k] for k in keys} == {k: w[k] for k in keys}, w["name"]

@@ -100,6 +100,10 @@ SHAPES = {
         g_hat0=((2.0, 0.0, 0.5), (0.0, 6.0, 0.3))),
     "paper-lowpass": ControllerConfig(name="lp", velocity="lowpass", vel_tau=0.02),
     "paper-levant": ControllerConfig(name="lv", velocity="levant", diff_lipschitz=30.0),
+    # the error low-pass (issue 22), alone and after the velocity low-pass
+    "paper-err-lowpass": ControllerConfig(name="elp", err_tau=0.02),
+    "FSTC-err-lowpass-lowpass": paper_config("FSTC").replace(name="elp1", err_tau=0.005,
+                                                             velocity="lowpass"),
     "FSMC-levant": paper_config("FSMC").replace(name="lv1", velocity="levant"),
     "p1-k1-lowpass-phi": config_from_dict({**_PENDULUM["controller"], "velocity": "lowpass",
                                            "phi": [0.4]}),
@@ -417,7 +421,8 @@ def test_options_beyond_the_paper_are_accepted():
     """Every option of the numpy controllers is native (run-time values, not structure)."""
     base = paper_config("IT2-AFSTC")
     for field, value in (("phi", (1.0, 1.0)), ("g_floor", 0.5), ("velocity", "lowpass"),
-                         ("velocity", "levant"), ("vel_tau", 0.5), ("diff_lipschitz", 3.0)):
+                         ("velocity", "levant"), ("vel_tau", 0.5), ("diff_lipschitz", 3.0),
+                         ("err_tau", 0.02), ("leakage", 0.2)):
         check_supported(base.replace(**{field: value}))
         assert render_controller_config(base.replace(**{field: value})) == \
             render_controller_config(base).replace(repr(base.name), repr(base.name))
@@ -521,6 +526,8 @@ def test_model_non_finite_input_discards(model_libs):
     ("IT2AFSTC", "g_floor", math.nan, "g_floor = nan is out of range"),
     ("IT2AFSTC", "vel_tau", 0.0, "vel_tau = 0.0 is out of range: must be finite and > 0"),
     ("FSMC", "diff_lipschitz", -2.0, "diff_lipschitz = -2.0 is out of range"),
+    ("FSTC", "err_tau", -0.01, "err_tau = -0.01 is out of range: must be finite and >= 0"),
+    ("FSMC", "leakage", math.nan, "leakage = nan is out of range: must be finite and >= 0"),
     ("IT2AFSTC", "G_hat0[2,1]", math.inf, "G_hat0[2,1] = inf is not finite"),
     ("IT2AFSTC", "q_range", 0.0, "q_range = 0.0 is out of range"),
     ("IT2AFSTC", "s_range", -1e-3, "s_range = -0.001 is out of range"),

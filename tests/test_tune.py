@@ -15,9 +15,12 @@ import sys
 from pathlib import Path
 
 import pytest
+import tomllib
 from _fmu_support import built_fmus
 
 from cosim.tune.spec import TuneError, load_tune_spec
+from fmu_controller.declaration import ARM_INTERFACE
+from fmu_controller.toml_config import read_controller_toml
 
 ROOT = Path(__file__).resolve().parents[1]
 COSIM = str(Path(sys.executable).with_name("cosim"))
@@ -233,8 +236,35 @@ def test_the_example_spec_reads():
     assert [p.key for p in spec.space] == ["lam", "s_radius", "gamma_b", "phi"]
     assert spec.sensor["noise_std"] == [2e-4, 2e-4, 1e-3, 1e-3]
     wide = load_tune_spec(ROOT / "cosim" / "specs" / "tune_paper_noise.toml")  # README's run
-    assert wide.paper and wide.stop_time == 20.0 and wide.trials == 150 and wide.draws == 4
-    assert wide.sensor == spec.sensor and wide.controller == "IT2AFSTCsmooth"
+    assert wide.paper and wide.stop_time == 20.0 and wide.trials == 150 and wide.draws == 6
+    assert wide.sensor == spec.sensor and Path(wide.controller).name == "arm_noise_start.toml"
+    assert "err_tau" in {p.key for p in wide.space}
+    # the baseline's own tuning: the same draws, sensor, goal and budget (tuned against tuned)
+    fstc = load_tune_spec(ROOT / "cosim" / "specs" / "tune_paper_noise_fstc.toml")
+    assert Path(fstc.controller).name == "arm_noise_fstc.toml"
+    for key in ("random", "derived", "fixed", "sensor", "goal", "seed", "draws", "trials",
+                "validation_draws", "stop_time"):
+        assert getattr(fstc, key) == getattr(wide, key), key
+    # tuned against tuned: the tuned IT2-AFSTC on the tunings' validation draws, and a search
+    # of its own, each against the tuned FSTC
+    for name, trials in (("validate_paper_noise_tuned_vs_tuned.toml", 1),
+                         ("tune_paper_noise_vs_tuned_fstc.toml", 150)):
+        vs = load_tune_spec(ROOT / "cosim" / "specs" / name)
+        assert Path(vs.goal.baseline).name == "arm_noise_fstc_tuned.toml" and vs.trials == trials
+        for key in ("random", "derived", "fixed", "sensor", "seed", "draws",
+                    "validation_draws", "stop_time"):
+            assert getattr(vs, key) == getattr(wide, key), (name, key)
+    lhs = load_tune_spec(ROOT / "cosim" / "specs" / "tune_paper_noise_lhs.toml")
+    assert lhs.draw_sampling == "lhs" and wide.draw_sampling == "random"
+    assert {k: v for k, v in vars(lhs).items() if k not in ("raw", "spec_hash", "source",
+                                                             "draw_sampling")} == \
+        {k: v for k, v in vars(wide).items() if k not in ("raw", "spec_hash", "source",
+                                                          "draw_sampling")}
+    # both starts are controllers of the arm's interface with the options on
+    for path in (wide.controller, fstc.controller):
+        read = read_controller_toml(tomllib.loads(Path(path).read_text()))
+        assert tuple(read.interface.state) == ARM_INTERFACE.state
+        assert read.config.err_tau > 0 and read.config.leakage > 0
 
 
 def test_validation_draws_and_noise_seeds_are_apart_from_the_search(tuned, tmp_path):
@@ -254,6 +284,31 @@ def test_validation_draws_and_noise_seeds_are_apart_from_the_search(tuned, tmp_p
     assert {int(r["noise_seed"]) for r in val} == valid
     assert {float(r["Arm.q0[1]"]) for r in val} == {d.params["Arm.q0[1]"]
                                                      for d in ev.validation}
+
+
+def test_latin_hypercube_search_draws_and_independent_validation_draws(tmp_path):
+    """``[tune] draw_sampling = "lhs"``: the search's draws stratify every uncertain value
+    (one draw per stratum); the validation's stay the independent ones of the default."""
+    from cosim.tune.evaluate import BASELINE, TUNED, Evaluator
+
+    d = _folder(tmp_path)
+    text = (d / "spec.toml").read_text().replace("draws = 2\n", "draws = 5\n")
+    (d / "lhs.toml").write_text(text.replace("seed = 5", 'seed = 5\ndraw_sampling = "lhs"'))
+    (d / "iid.toml").write_text(text)
+    f = d / "my fmus"
+    fmus = {TUNED: f / "IT2AFSTC.fmu", BASELINE: f / "FSTC.fmu"}
+    lhs = Evaluator(load_tune_spec(d / "lhs.toml"), tmp_path / "a", fmus)
+    iid = Evaluator(load_tune_spec(d / "iid.toml"), tmp_path / "b", fmus)
+    strata = sorted(int((x.params["Arm.q0[1]"] + 0.3) / 0.6 * 5) for x in lhs.search)
+    assert strata == [0, 1, 2, 3, 4]
+    assert sorted(int((x.params["Arm.d_amp[1]"] / 0.6 - 0.5) * 5) for x in lhs.search) == strata
+    assert [x.params for x in lhs.validation] == [x.params for x in iid.validation]
+    assert [x.params for x in lhs.search] != [x.params for x in iid.search]
+    assert load_tune_spec(d / "lhs.toml").spec_hash != load_tune_spec(d / "iid.toml").spec_hash
+    (d / "bad.toml").write_text(text.replace("seed = 5", 'seed = 5\ndraw_sampling = "grid"'))
+    with pytest.raises(TuneError, match=r"bad.toml: \[tune\] draw_sampling = 'grid': one of "
+                                        "random, lhs"):
+        load_tune_spec(d / "bad.toml")
 
 
 def test_the_readme_tuning_of_a_second_plant_runs_as_written(tmp_path):
@@ -282,7 +337,8 @@ def test_the_readme_tuning_of_a_second_plant_runs_as_written(tmp_path):
     assert {"lambda[1]", "lambda[2]", "gamma_b[2]", "phi[1]"} <= set(rows[0])
     val = _csv(out / "validation.csv")
     assert {r["controller"].split(" ")[0] for r in val} == {"tuned", "start", "baseline"}
-    assert "fstc.toml" in (out / "report.md").read_text()
+    report = (out / "report.md").read_text()
+    assert "fstc.toml" in report and str(home) not in report  # the baseline by its file name
 
 
 class _StubEvaluator:
@@ -370,3 +426,18 @@ def test_the_search_keeps_two_batches_in_flight_deterministically_and_resumes(tm
     assert len(complete) == 7
     again = {t.user_attrs.get("requeued_from") for t in complete} - {None}
     assert again == {t.number for t in running}
+
+
+def test_best_toml_keeps_each_channel_of_a_vector_range():
+    """A TOML controller's ``s_range[i]`` is one channel's radius (a tuned carts controller
+    once wrote the last channel's into every one); the arm's ``s_range`` is every channel's."""
+    from cosim.tune.space import config_values
+
+    cfg = {"p": 2, "lam": [5.0, 6.0], "s_radius": [0.05, 0.05],
+           "state_radius": [1.0, 1.0, 1.0, 1.0]}
+    out = config_values(cfg, {"s_range[1]": 0.3, "s_range[2]": 0.2, "lambda[2]": 4.0,
+                              "state_range[3]": 2.0})
+    assert out["s_radius"] == [0.3, 0.2] and out["lam"] == [5.0, 4.0]
+    assert out["state_radius"] == [1.0, 1.0, 2.0, 1.0]
+    arm = config_values(cfg, {"s_range": 0.4, "dq_range": 3.0})
+    assert arm["s_radius"] == [0.4, 0.4] and arm["state_radius"] == [1.0, 1.0, 3.0, 3.0]

@@ -12,6 +12,7 @@ A campaign spec (TOML) names the system, the fixed settings and the varied ones:
     step = 1e-3              # communication step h (s)
     ss_start = 0.5           # steady-state window start (default: 25 % of stop_time)
     paired = true            # draw j is the same at every grid point (common random numbers)
+    draw_sampling = "random" # or "lhs": the samples as a Latin hypercube (one per stratum)
     timeout_s = 600          # wall-time limit of one run (optional)
 
     [system]

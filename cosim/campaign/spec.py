@@ -15,6 +15,7 @@ import itertools
 import json
 import math
 import os
+import statistics
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -69,6 +70,16 @@ class RandomVar:
             return float(rng.normal(self.a, self.b))
         return float(math.exp(rng.uniform(math.log(self.a), math.log(self.b))))
 
+    def quantile(self, u: float) -> float:
+        """The value at probability ``u`` in (0, 1) (the inverse of the distribution function:
+        a stratified draw's value)."""
+        if self.dist == "uniform":
+            return float(self.a + (self.b - self.a) * u)
+        if self.dist == "normal":
+            return float(statistics.NormalDist(self.a, self.b).inv_cdf(u))
+        la, lb = math.log(self.a), math.log(self.b)
+        return float(math.exp(la + (lb - la) * u))
+
 
 @dataclass
 class CampaignSpec:
@@ -104,6 +115,9 @@ class CampaignSpec:
     #: SSP system: controller name -> FMU swapped into ``controller_component`` (the axis)
     controllers: dict[str, Path] = field(default_factory=dict)
     controller_component: str = "Controller"
+    #: how the random draws are made: "random" (independent draws) or "lhs" (a Latin
+    #: hypercube: each draw in its own of ``samples`` equal-probability strata of every variable)
+    draw_sampling: str = "random"
     #: names and units of the metrics' channels (from the model descriptions, set by prepare)
     channels: dict[str, Any] = field(default_factory=dict)
 
@@ -303,7 +317,7 @@ def parse_spec(raw: Mapping[str, Any], base: Path | None = None, source: Path | 
     camp = _table(raw, "campaign")
     sysd = _table(raw, "system")
     bad = set(camp) - {"name", "seed", "samples", "stop_time", "step", "ss_start", "paired",
-                       "timeout_s", "algorithm"}
+                       "timeout_s", "algorithm", "draw_sampling"}
     if bad:
         raise CampaignError(f"spec: [campaign] has unknown key(s) {', '.join(sorted(bad))}")
     bad = set(sysd) - {"paper_loop", "controller", "fmu_dir", "ssp", "controller_component"}
@@ -319,6 +333,10 @@ def parse_spec(raw: Mapping[str, Any], base: Path | None = None, source: Path | 
     seed = int(_num("campaign.seed", camp.get("seed", 0), integer=True))
     if seed < 0:
         raise CampaignError("spec: campaign.seed must be >= 0")
+    draw_sampling = camp.get("draw_sampling", "random")
+    if draw_sampling not in DRAW_SAMPLINGS:
+        raise CampaignError(f"spec: campaign.draw_sampling = {draw_sampling!r}: expected one of "
+                            f"{', '.join(DRAW_SAMPLINGS)}")
     timeout = camp.get("timeout_s")
     timeout = None if timeout is None else _num("campaign.timeout_s", timeout, positive=True)
     if timeout is not None and timeout > 7 * 86400:
@@ -426,7 +444,7 @@ def parse_spec(raw: Mapping[str, Any], base: Path | None = None, source: Path | 
         diverge=_num("metrics.diverge", met.get("diverge", 100.0), True),
         spec_hash=hashlib.sha256(canonical(canon).encode()).hexdigest(),
         source=source, raw=dict(raw), controllers=controllers,
-        controller_component=component,
+        controller_component=component, draw_sampling=draw_sampling,
     )
     _check_bounds(spec)
     return spec
@@ -438,6 +456,8 @@ MAX_RUNS = 1_000_000
 #: Wall-time limit of one run (s) when the spec gives no ``timeout_s``.
 DEFAULT_TIMEOUT_S = 1800.0
 _ALGORITHMS = ("gauss-seidel", "jacobi")
+#: ``[campaign] draw_sampling``: independent draws, or a Latin hypercube over the draws
+DRAW_SAMPLINGS = ("random", "lhs")
 
 
 def _check_bounds(spec: CampaignSpec) -> None:
@@ -578,6 +598,25 @@ def metric_terms(name: str) -> list[str]:
     return parts
 
 
+def _latin_hypercube(spec: CampaignSpec, n: int) -> list[np.ndarray]:
+    """``draw_sampling = "lhs"``: per grid point (one for all when paired) a ``samples`` x
+    ``len(random)`` Latin hypercube in (0, 1) (scipy.stats.qmc, scrambled, from the seed)."""
+    from scipy.stats import qmc
+
+    groups = 1 if spec.paired else n // spec.samples
+    seeds = np.random.SeedSequence([spec.seed, 1]).spawn(groups)  # apart from the draws' own
+    out = []
+    for ss in seeds:
+        gen = np.random.default_rng(ss)
+        try:
+            lhs = qmc.LatinHypercube(d=len(spec.random), rng=gen)
+        except TypeError:  # scipy < 1.15 names it seed
+            lhs = qmc.LatinHypercube(d=len(spec.random), seed=gen)
+        u = lhs.random(spec.samples)
+        out.append(np.clip(u, 1e-12, 1.0 - 1e-12))  # (0, 1): a normal's quantile is finite
+    return out
+
+
 def expand_runs(spec: CampaignSpec) -> list[RunSpec]:
     """Every run of the campaign, in run-id order (grid-major, then draw)."""
     axes = list(spec.grid)
@@ -589,6 +628,7 @@ def expand_runs(spec: CampaignSpec) -> list[RunSpec]:
         points = list(itertools.product(*[spec.grid[a] for a in axes]))
     n = len(points) * spec.samples
     children = np.random.SeedSequence(spec.seed).spawn(spec.samples if spec.paired else n)
+    strata = _latin_hypercube(spec, n) if spec.draw_sampling == "lhs" else None
     runs = []
     for g, point in enumerate(points):
         for j in range(spec.samples):
@@ -600,8 +640,9 @@ def expand_runs(spec: CampaignSpec) -> list[RunSpec]:
                 inputs[a] = v
             if spec.random:
                 rng = np.random.default_rng(children[j if spec.paired else rid])
-                for rv in spec.random:
-                    x = rv.draw(rng)
+                for i, rv in enumerate(spec.random):
+                    x = rv.draw(rng) if strata is None else rv.quantile(
+                        strata[g % len(strata)][j, i])
                     values[rv.name] = x
                     inputs[rv.name] = x
             for k, expr in spec.derived.items():

@@ -218,11 +218,11 @@ class Evaluator:
         s_seeds, v_seeds = noise_seeds(spec.seed, spec.draws, spec.validation_draws)
         if not self.sensor or "seed" not in {v.name for v in sensor_md.modelVariables}:
             s_seeds, v_seeds = [None] * spec.draws, [None] * spec.validation_draws
-        self.cspec = self._campaign(spec.seed, spec.draws, self.sensor)
+        self.cspec = self._campaign(spec.seed, spec.draws, self.sensor, spec.draw_sampling)
         _, self.systems, self.files = prepare(self.cspec, build=False)
         self.settings = run_settings(self.cspec)
         self.channels = self.cspec.channels
-        self.search = self._draws(spec.seed, spec.draws, s_seeds)
+        self.search = self._draws(spec.seed, spec.draws, s_seeds, spec.draw_sampling)
         self.validation = self._draws(validation_seed(spec.seed), spec.validation_draws,
                                       v_seeds)
         self.key = hashlib.sha256((self.cspec.spec_hash + canonical(
@@ -231,15 +231,20 @@ class Evaluator:
         self._own: tuple[Any, Any] | None = None
         self._run_id = 0
 
-    def _campaign(self, seed: int, samples: int, fixed: Mapping[str, Any]) -> CampaignSpec:
-        raw = campaign_raw(self.spec, seed, samples, self.controllers, self.ssp, dict(fixed))
+    def _campaign(self, seed: int, samples: int, fixed: Mapping[str, Any],
+                  draw_sampling: str = "random") -> CampaignSpec:
+        raw = campaign_raw(self.spec, seed, samples, self.controllers, self.ssp, dict(fixed),
+                           draw_sampling)
         try:
             return parse_spec(raw, base=self.spec.base)
         except CampaignError as e:
             raise TuneError(str(e)) from None
 
-    def _draws(self, seed: int, n: int, seeds: Sequence[int | None]) -> list[Draw]:
-        cspec = self._campaign(seed, n, self.sensor)
+    def _draws(self, seed: int, n: int, seeds: Sequence[int | None],
+               draw_sampling: str = "random") -> list[Draw]:
+        """The draws of one stream; the validation's are always independent (``random``),
+        the search's may be a Latin hypercube (``[tune] draw_sampling``)."""
+        cspec = self._campaign(seed, n, self.sensor, draw_sampling)
         runs = expand_runs(cspec)
         try:
             validate_runs(cspec, runs, self.mds)

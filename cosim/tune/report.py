@@ -190,11 +190,12 @@ def write_report(out: Path, info: Mapping[str, Any], records: Sequence[Mapping[s
     :func:`cosim.tune.tuner.run_tune`)."""
     goal = info["goal"]
     rel = goal.get("baseline") is not None
+    base = Path(goal["baseline"]).name if rel else None  # a baseline TOML by its file name
     q = goal["quantile"]
     qname = "worst draw" if q == 1.0 else f"{q:.0%} quantile over the draws"
     if rel:
-        labels = (f"tracking: RMS e_ss / {goal['baseline']}'s ({qname})",
-                  f"chattering, TV per s / {goal['baseline']}'s ({qname})")
+        labels = (f"tracking: RMS e_ss / {base}'s ({qname})",
+                  f"chattering, TV per s / {base}'s ({qname})")
         lines_at = (1.0 / goal["tracking_ratio"], goal["chattering_ratio"])
     else:
         labels = (f"RMS e_ss ({info.get('e_unit', '')}, {qname})",
@@ -209,7 +210,7 @@ def write_report(out: Path, info: Mapping[str, Any], records: Sequence[Mapping[s
          f"- spec `{info['spec']}` (hash `{info['spec_hash'][:12]}`); system "
          f"{info['system']}; controller tuned: {info['controller']}",
          "- goal: " + (f"every channel's RMS e_ss {goal['tracking_ratio']:g}x better than "
-                        f"{goal['baseline']}'s, chattering and TV per second at most "
+                        f"{base}'s, chattering and TV per second at most "
                         f"{goal['chattering_ratio']:g}x its" if rel else
                         f"RMS e_ss <= {goal['rms_e_ss']:g}" +
                         (f", chattering <= {goal['chattering']:g}" if goal.get("chattering")
@@ -253,7 +254,7 @@ def write_report(out: Path, info: Mapping[str, Any], records: Sequence[Mapping[s
               + (" and sensor noise seeds that the search never used" if any(
                   s is not None for s in validation.get("noise_seeds", [])) else "")
               + " (`validation.csv`); each controller against "
-              + (f"{goal['baseline']} on the same draw." if rel else "the absolute bounds."),
+              + (f"{base} on the same draw." if rel else "the absolute bounds."),
               "", "| controller | bounded | draws meeting the goal | tracking median / worst "
               "| chattering median / worst |", "| --- | --- | --- | --- | --- |"]
         for ctrl, s in summ.items():
@@ -261,10 +262,10 @@ def write_report(out: Path, info: Mapping[str, Any], records: Sequence[Mapping[s
                      f"{_f(s['tracking_median'])} / {_f(s['tracking_worst'])} | "
                      f"{_f(s['chattering_median'])} / {_f(s['chattering_worst'])} |")
         if rel:
-            L += ["", f"Tracking: max over the channels of RMS e_ss / {goal['baseline']}'s "
+            L += ["", f"Tracking: max over the channels of RMS e_ss / {base}'s "
                   f"(below {1 / goal['tracking_ratio']:.3g} meets the goal); chattering: max "
                   f"over the channels of the chattering index and TV per second / "
-                  f"{goal['baseline']}'s (at most {goal['chattering_ratio']:g})."]
+                  f"{base}'s (at most {goal['chattering_ratio']:g})."]
     fr = front(records)
     L += ["", "## Trials and front", "", f"![tracking against chattering]({fig})", "",
           "| front trial | tracking | chattering | objective |", "| --- | --- | --- | --- |"]

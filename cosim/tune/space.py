@@ -126,7 +126,7 @@ def config_values(config: Mapping[str, Any], values: Mapping[str, float]) -> dic
     for name, value in values.items():
         base, idx = _split(name)
         x = float(value)
-        if base in _ARM_RANGES:
+        if base in _ARM_RANGES and not idx:  # the arm's one range of every channel
             fld, block = _ARM_RANGES[base]
             vec = list(out[fld])
             lo = block * p

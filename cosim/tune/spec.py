@@ -4,8 +4,10 @@ Layout (every key is checked; an error names the file, the table and the key)::
 
     [tune]          system ("paper" or an SSP path), controller (a preset FMU name, an .fmu
                     or a controller .toml), controller_component, sensor_component, fmu_dir,
-                    stop_time, step, ss_start, trials, seed, draws, validation_draws, sampler
-                    ("tpe", "cmaes", "random"), batch, timeout_s
+                    stop_time, step, ss_start, trials, seed, draws, draw_sampling ("random"
+                    or "lhs": the search draws as a Latin hypercube; the validation draws
+                    are always independent), validation_draws, sampler ("tpe", "cmaes",
+                    "random"), batch, timeout_s
     [tune.space]    config field -> [lo, hi] or [lo, hi, "log"] ("lam" = every channel,
                     "lam[2]" = one)
     [tune.fixed], [tune.random], [tune.derived]
@@ -31,6 +33,7 @@ from typing import Any
 
 from ..campaign.spec import (
     DEFAULT_FMU_DIR,
+    DRAW_SAMPLINGS,
     CampaignError,
     _resolve_path,
     canonical,
@@ -44,7 +47,8 @@ __all__ = ["Goal", "SpaceParam", "TuneError", "TuneSpec", "SAMPLERS", "campaign_
 #: Optimisers of ``[tune] sampler`` (optuna's samplers).
 SAMPLERS = ("tpe", "cmaes", "random")
 _TUNE_KEYS = {"system", "controller", "controller_component", "sensor_component", "fmu_dir",
-              "stop_time", "step", "ss_start", "trials", "seed", "draws", "validation_draws",
+              "stop_time", "step", "ss_start", "trials", "seed", "draws", "draw_sampling",
+              "validation_draws",
               "sampler", "batch", "timeout_s", "space", "fixed", "random", "derived", "sensor",
               "goal", "metrics"}
 _GOAL_KEYS = {"baseline", "tracking_ratio", "chattering_ratio", "quantile", "penalty",
@@ -121,6 +125,8 @@ class TuneSpec:
     metrics: dict[str, Any]
     spec_hash: str
     raw: dict[str, Any] = field(default_factory=dict)
+    #: the search draws: "random" (independent) or "lhs" (Latin hypercube over the draws)
+    draw_sampling: str = "random"
 
     @property
     def paper(self) -> bool:
@@ -279,6 +285,10 @@ def parse_tune_spec(raw: dict[str, Any], source: Path) -> TuneSpec:
     sampler = t.get("sampler", "tpe")
     if sampler not in SAMPLERS:
         raise TuneError(f"spec: [tune] sampler = {sampler!r}: one of {', '.join(SAMPLERS)}")
+    draw_sampling = t.get("draw_sampling", "random")
+    if draw_sampling not in DRAW_SAMPLINGS:
+        raise TuneError(f"spec: [tune] draw_sampling = {draw_sampling!r}: one of "
+                        f"{', '.join(DRAW_SAMPLINGS)}")
     timeout = t.get("timeout_s")
     names = {}
     for k in ("controller_component", "sensor_component"):
@@ -305,7 +315,8 @@ def parse_tune_spec(raw: dict[str, Any], source: Path) -> TuneSpec:
         space=_space(_table(t, "space")), fixed=_table(t, "fixed"),
         random=_table(t, "random"), derived=_table(t, "derived"),
         sensor=_sensor(_table(t, "sensor")), goal=goal,
-        metrics=_table(t, "metrics"), spec_hash="", raw=dict(raw))
+        metrics=_table(t, "metrics"), spec_hash="", raw=dict(raw),
+        draw_sampling=draw_sampling)
     if spec.paper and spec.metrics:
         raise TuneError("spec: [tune.metrics] applies to an SSP system (the paper loop's are "
                         "the controller's e[i] and u[i], the arm's q[i])")
@@ -338,8 +349,8 @@ def _path(value: str, base: Path) -> Path:
 
 
 def campaign_raw(spec: TuneSpec, seed: int, samples: int, controllers: dict[str, str],
-                 ssp: str | Path = "system.ssp", fixed: dict[str, Any] | None = None
-                 ) -> dict[str, Any]:
+                 ssp: str | Path = "system.ssp", fixed: dict[str, Any] | None = None,
+                 draw_sampling: str = "random") -> dict[str, Any]:
     """The campaign document (:func:`cosim.campaign.spec.parse_spec`) of one set of draws:
     the system, the controllers swapped in, the uncertainty of the spec and ``fixed``."""
     metrics = dict(spec.metrics) if spec.metrics else {
@@ -352,6 +363,8 @@ def campaign_raw(spec: TuneSpec, seed: int, samples: int, controllers: dict[str,
                             "ss_start": spec.ss_start, "paired": True}
     if spec.timeout_s is not None:
         camp["timeout_s"] = spec.timeout_s
+    if draw_sampling != "random":
+        camp["draw_sampling"] = draw_sampling
     system: dict[str, Any] = {"ssp": str(ssp)}
     if spec.controller_component != "Controller":
         system["controller_component"] = spec.controller_component

@@ -79,6 +79,15 @@ def _label(name: str | None) -> str:
     return Path(name).name if name and ("/" in name or os.sep in name) else str(name)
 
 
+def _from_spec(path: str | os.PathLike, spec_file: Path) -> str:
+    """``path`` as the spec names it: relative to the spec's folder (absolute where it cannot
+    be, e.g. on another drive)."""
+    try:
+        return os.path.relpath(path, Path(spec_file).parent)
+    except ValueError:
+        return str(path)
+
+
 def run_tune(spec: TuneSpec | str | os.PathLike, out: str | os.PathLike,
              workers: int | None = None, scheduler: str | None = None, resume: bool = False,
              trials: int | None = None, quiet: bool = False, client: Any = None
@@ -148,7 +157,7 @@ def run_tune(spec: TuneSpec | str | os.PathLike, out: str | os.PathLike,
                                f"{_label(spec.controller)}; spec {spec.source}")
         write_validation_csv(outp / "validation.csv", validation, ev.validation, n)
     info = {"name": spec.source.stem, "spec": str(spec.source), "spec_hash": spec.spec_hash,
-            "system": "paper" if spec.paper else str(spec.system),
+            "system": "paper" if spec.paper else _from_spec(spec.system, spec.source),
             "controller": _label(spec.controller), "sampler": spec.sampler,
             "optuna": optuna.__version__, "draws": spec.draws, "stop_time": spec.stop_time,
             "step": spec.step, "trials": budget, "batch": batch,

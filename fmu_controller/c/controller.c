@@ -235,6 +235,7 @@ void controller_reset(Controller *c)
     memset(c->vel0, 0, sizeof c->vel0);
     memset(c->vel1, 0, sizeof c->vel1);
     memset(c->x_prev, 0, sizeof c->x_prev);
+    memset(c->err_f, 0, sizeof c->err_f);
     memset(c->u, 0, sizeof c->u);
     memset(c->s, 0, sizeof c->s);
     memset(c->e, 0, sizeof c->e);
@@ -288,7 +289,7 @@ static void estimate_velocity(const Controller *c, double dt, const double x[CTL
 
 static const char *const QUANTITY_NAMES[CTL_Q_COUNT] = {
     "theta", "rate", "y", "z", "u", "s", "e", "gain_a", "gain_b", "sigma_min",
-    "velocity estimate z0", "velocity estimate x'"};
+    "velocity estimate z0", "velocity estimate x'", "filtered error"};
 
 const char *controller_quantity_name(int quantity)
 {
@@ -332,7 +333,8 @@ static int step_unhealthy(const Controller *c, const double z[CTL_P], const doub
         int n;
     } q[CTL_Q_COUNT] = {{c->theta_next, CTL_L}, {c->rate_next, CTL_L}, {c->y_next, CTL_N_ROWS},
                         {z, CTL_P}, {u, CTL_K}, {s, CTL_P}, {err, CTL_P}, {ga, CTL_P},
-                        {gb, CTL_P}, {&sigma_min, 1}, {vel0, CTL_P}, {vel1, CTL_P}};
+                        {gb, CTL_P}, {&sigma_min, 1}, {vel0, CTL_P}, {vel1, CTL_P},
+                        {err, CTL_NP}};
     int k, i;
     for (k = 0; k < CTL_Q_COUNT; ++k) {
         i = first_non_finite(q[k].a, q[k].n);
@@ -357,6 +359,7 @@ ControllerStatus controller_step(Controller *c, double t, const double x_in[CTL_
     double dt, err[CTL_NP], s[CTL_P], delta[CTL_P], s_adapt[CTL_P], z[CTL_P];
     double x[CTL_NP], vel0[CTL_P] = {0.0}, vel1[CTL_P] = {0.0};
     const int estimate = c->params.velocity != CTL_VELOCITY_MEASURED;
+    const double leakage = c->params.leakage;
     double v[CTL_N_BANK_INPUTS], u_st[CTL_P], rhs[CTL_P], u[CTL_K], sigma_min;
     double factor[CTL_N_ROWS], gain_a[CTL_P], gain_b[CTL_P];
     int i, j, m, e, sys, clipped;
@@ -406,6 +409,9 @@ ControllerStatus controller_step(Controller *c, double t, const double x_in[CTL_
     /* e^(m)_i = x_d^(m)_i - x^(m)_i; s (eq. 7) and delta (eq. 8) */
     for (i = 0; i < CTL_NP; ++i)
         err[i] = ref[i] - x[i];
+    if (c->params.err_tau > 0.0 && c->has_t) /* the error low-pass starts at e(t_0) */
+        for (i = 0; i < CTL_NP; ++i)
+            err[i] = lowpass_step(c->err_f[i], err[i], c->params.err_tau, dt);
     for (i = 0; i < CTL_P; ++i) {
         double acc = 0.0;
         for (m = 0; m < CTL_N; ++m)
@@ -469,15 +475,14 @@ ControllerStatus controller_step(Controller *c, double t, const double x_in[CTL_
             const int row = BANK_SYS_ROW0[sys] + r;
             const int off = BANK_SYS_THETA0[sys] + r * mr;
             const double g = c->neg_gamma[row] * factor[row];
-            for (j = 0; j < mr; ++j) {
-                double rt = g * c->xi[off + j];
-#if CTL_LEAKAGE_ON
-                rt = rt - CTL_LEAKAGE * (c->theta_next[off + j] - c->bank.theta0[off + j]);
-#endif
-                c->rate_next[off + j] = rt;
-            }
+            for (j = 0; j < mr; ++j)
+                c->rate_next[off + j] = g * c->xi[off + j];
         }
     }
+    /* the sigma-modification (leakage): theta' -= leakage (theta - theta0), every system */
+    if (leakage > 0.0)
+        for (j = 0; j < CTL_L; ++j)
+            c->rate_next[j] -= leakage * (c->theta_next[j] - c->bank.theta0[j]);
 
     /* the step's gains and its health, before anything is committed */
     reaching_gains(&c->reaching, s, c->y_next + CTL_P + CTL_P * CTL_K, gain_a, gain_b);
@@ -489,6 +494,8 @@ ControllerStatus controller_step(Controller *c, double t, const double x_in[CTL_
     memcpy(c->rate, c->rate_next, sizeof c->rate);
     memcpy(c->y, c->y_next, sizeof c->y);
     z_integrand(s, c->phi, c->sign_s);
+    if (c->params.err_tau > 0.0)
+        memcpy(c->err_f, err, sizeof c->err_f);
     for (i = 0; i < CTL_P; ++i) {
         c->z[i] = z[i];
         c->s[i] = s[i];

@@ -42,6 +42,8 @@ typedef struct {
     double g_floor;                /* G-hat projection margin (0: off) */
     double vel_tau;                /* time constant of the velocity low-pass (s, > 0) */
     double diff_lipschitz;         /* L of Levant's differentiator (> 0) */
+    double err_tau;                /* time constant of the error low-pass (s, 0: off) */
+    double leakage;                /* sigma-modification rate towards theta0 (0: off) */
     int velocity;                  /* CTL_VELOCITY_* */
 } ControllerParams;
 
@@ -59,7 +61,7 @@ typedef enum {
 /* The quantities controller_step checks before it commits a step (CTL_BAD_STATE). */
 enum {
     CTL_Q_THETA = 0, CTL_Q_RATE, CTL_Q_Y, CTL_Q_Z, CTL_Q_U, CTL_Q_S, CTL_Q_E, CTL_Q_GAIN_A,
-    CTL_Q_GAIN_B, CTL_Q_SIGMA_MIN, CTL_Q_VEL0, CTL_Q_VEL1, CTL_Q_COUNT
+    CTL_Q_GAIN_B, CTL_Q_SIGMA_MIN, CTL_Q_VEL0, CTL_Q_VEL1, CTL_Q_ERR_F, CTL_Q_COUNT
 };
 #define CTL_Q_STRIDE 1000000
 
@@ -85,6 +87,7 @@ typedef struct {
     /* velocity estimator (velocity != measured): z0, z1 (Levant) or the filtered x'
      * (low-pass, in vel1), and the last measured x */
     double vel0[CTL_P], vel1[CTL_P], x_prev[CTL_P];
+    double err_f[CTL_NP];          /* the filtered errors e^(m) (err_tau > 0) */
     double u[CTL_K], s[CTL_P], e[CTL_P];
     double y[CTL_N_ROWS];          /* bank outputs: F-hat, G-hat (row-major), gain systems */
     double gain_a[CTL_P], gain_b[CTL_P];

@@ -13,7 +13,7 @@
  *    "<class> instance '<name>': " prefix, which the glue's logger adds as the instance name,
  *    as for every message of the native FMUs);
  *  - the options beyond the paper (phi[i], g_floor, the FMI String velocity, vel_tau,
- *    diff_lipschitz) are read and checked as fmu_slaves._option_changes does; a parameter
+ *    diff_lipschitz, err_tau, leakage) are read and checked as fmu_slaves._option_changes does; a parameter
  *    that fmu_controller.inert marks as without effect in the configuration and that is set
  *    away from its start value is logged as a warning (status OK), as the Python slave does;
  *  - model_do_step reads the inputs, refuses a non-finite one (MODEL_DISCARD naming it; the
@@ -107,7 +107,8 @@ static int read_parameters(const ModelValues *values, int first, int count, int 
 }
 
 /* fmu_slaves._option_changes: phi[i] >= 0 (not for the sign law), g_floor >= 0, velocity
- * one of config.VELOCITY_SOURCES (an FMI String), vel_tau > 0, diff_lipschitz > 0. */
+ * one of config.VELOCITY_SOURCES (an FMI String), vel_tau > 0, diff_lipschitz > 0,
+ * err_tau >= 0, leakage >= 0. */
 static int option_parameters(const ModelValues *v, ControllerParams *p,
                              const ModelLogger *logger)
 {
@@ -130,7 +131,9 @@ static int option_parameters(const ModelValues *v, ControllerParams *p,
         return 1;
     }
     return read_parameter(v, R_vel_tau, NEED_POSITIVE, &p->vel_tau, logger) ||
-           read_parameter(v, R_diff_lipschitz, NEED_POSITIVE, &p->diff_lipschitz, logger);
+           read_parameter(v, R_diff_lipschitz, NEED_POSITIVE, &p->diff_lipschitz, logger) ||
+           read_parameter(v, R_err_tau, NEED_NONNEGATIVE, &p->err_tau, logger) ||
+           read_parameter(v, R_leakage, NEED_NONNEGATIVE, &p->leakage, logger);
 }
 
 /* ControllerConfig's validation of the options (config._validate): the projection keeps the

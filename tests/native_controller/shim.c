@@ -78,7 +78,8 @@ SHIM_EXPORT void shim_params_out(const Controller *c, double *theta, double *rat
     memcpy(theta0, c->bank.theta0, sizeof c->bank.theta0);
 }
 
-/* the numpy controller's state; vel: vel0, vel1, x_prev (3 p values); mask (2 L flags, per
+/* the numpy controller's state; vel: vel0, vel1, x_prev (3 p values), err_f (n p values);
+ * mask (2 L flags, per
  * row left then right) or NULL (cold) */
 SHIM_EXPORT void shim_set_state(Controller *c, const double *theta, const double *rate,
                                 const double *z, const double *sign_s, const double *vel,
@@ -87,6 +88,7 @@ SHIM_EXPORT void shim_set_state(Controller *c, const double *theta, const double
     memcpy(c->vel0, vel, sizeof c->vel0);
     memcpy(c->vel1, vel + CTL_P, sizeof c->vel1);
     memcpy(c->x_prev, vel + 2 * CTL_P, sizeof c->x_prev);
+    memcpy(c->err_f, vel + 3 * CTL_P, sizeof c->err_f);
     memcpy(c->theta, theta, sizeof c->theta);
     memcpy(c->rate, rate, sizeof c->rate);
     memcpy(c->z, z, sizeof c->z);
@@ -101,12 +103,13 @@ SHIM_EXPORT void shim_set_state(Controller *c, const double *theta, const double
     }
 }
 
-/* the velocity estimator's state: vel0, vel1, x_prev (3 p values) */
+/* the filters' state: vel0, vel1, x_prev (3 p values), then err_f (n p values) */
 SHIM_EXPORT void shim_vel_out(const Controller *c, double *vel)
 {
     memcpy(vel, c->vel0, sizeof c->vel0);
     memcpy(vel + CTL_P, c->vel1, sizeof c->vel1);
     memcpy(vel + 2 * CTL_P, c->x_prev, sizeof c->x_prev);
+    memcpy(vel + 3 * CTL_P, c->err_f, sizeof c->err_f);
 }
 
 /* pinv_apply alone (G row-major p x k, v p values): u (k), sigma_min */
