@@ -3,6 +3,7 @@ marked partial results, interrupted runs, log lines attributed to the right comp
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -83,11 +84,28 @@ def test_hanging_fmu_is_killed_at_the_timeout_with_its_rows(fmus, tmp_path):
     assert meta["status"] == "timeout" and meta["partial"] is True and meta["rows"] == 5001
 
 
+def _communicate_or_dump(p: subprocess.Popen, timeout: float) -> str:
+    """``p``'s stderr once it ends; if it does not end within ``timeout`` s, fail with where
+    it hangs (faulthandler's traceback of every thread, on SIGABRT) and its process group."""
+    try:
+        return p.communicate(timeout=timeout)[1]
+    except subprocess.TimeoutExpired:
+        group = subprocess.run(["ps", "-o", "pid,stat,wchan:20,args", "-g", str(p.pid)],
+                               capture_output=True, text=True).stdout
+        p.send_signal(signal.SIGABRT)
+        try:
+            err = p.communicate(timeout=10)[1]
+        finally:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(p.pid, signal.SIGKILL)
+        pytest.fail(f"cosim run did not end {timeout:g} s after the signal\n{group}\n{err}")
+
+
 @pytest.mark.parametrize("how", ["SIGTERM", "Ctrl-C"])
 def test_sigterm_ends_the_child_keeps_rows_and_cleans_up(fmus, tmp_path, how):
     ssp = _ssp(fmus, tmp_path, 6, t_fail=0.5)
     out = tmp_path / "out"
-    env = dict(os.environ, TMPDIR=str(tmp_path))
+    env = dict(os.environ, TMPDIR=str(tmp_path), PYTHONFAULTHANDLER="1")
     p = subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", str(ssp), "--step", "1e-4",
                           "--stop-time", "1", "--out", str(out), "--quiet"],
                          cwd=str(ROOT), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
@@ -107,7 +125,7 @@ def test_sigterm_ends_the_child_keeps_rows_and_cleans_up(fmus, tmp_path, how):
         p.send_signal(signal.SIGTERM)
     else:  # a terminal's Ctrl-C: SIGINT to the whole process group, the child included
         os.killpg(p.pid, signal.SIGINT)
-    _, err = p.communicate(timeout=60)
+    err = _communicate_or_dump(p, 60)
     assert p.returncode == 130, err
     assert "interrupted" in err and "Fatal" not in err
     meta = json.loads((out / "result.json").read_text())

@@ -9,6 +9,8 @@ from __future__ import annotations
 import pytest
 from _fmu_support import run_scenario
 
+from fmu_export.declaration import declare
+
 ERROR = 3
 
 
@@ -27,6 +29,8 @@ def _refused(case: dict, *parts: str) -> str:
     return msg
 
 
+#: IT2AFSTC's last value reference, from its declaration (the FMU numbers its variables 0..)
+_LAST_VR = len(declare("IT2AFSTC").variables) - 1
 # (case, FMI function, the message's words: reference, type asked, the variable's real type)
 WRONG_REFERENCES = [
     ("int_of_real", "fmi2GetInteger", "value reference 10 is not an Integer variable "
@@ -37,8 +41,8 @@ WRONG_REFERENCES = [
                                    "(it is clipped_count, an Integer)"),
     ("string_of_real", "fmi2GetString", "value reference 0 is not a String variable "
                                         "(it is q[1], a Real)"),
-    ("unknown_vr", "fmi2GetReal", "value reference 10000 is not a Real variable "
-                                  "(this FMU has value references 0 to 53 only)"),
+    ("unknown_vr", "fmi2GetReal", "value reference 10000 is not a Real variable (this FMU "
+                                  f"has value references 0 to {_LAST_VR} only)"),
     ("set_int_of_real", "fmi2SetInteger", "value reference 0 is not an Integer variable "
                                           "(it is q[1], a Real)"),
     ("set_real_unknown", "fmi2SetReal", "value reference 10000 is not a Real variable"),

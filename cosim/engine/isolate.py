@@ -444,18 +444,19 @@ def _run_in(child: Child, progress: Progress, record_path: Path, system: str | o
         while True:
             try:
                 msg = child.recv(deadline)
+                kind = msg.get("type")
+                if kind == "rows":  # the common message: a signal here keeps the rows too
+                    state["rows"] = int(msg["n"])
+                    continue
             except KeyboardInterrupt:
                 child.kill()
                 return partial("interrupted", "interrupted (Ctrl-C or SIGTERM)", child.tail())
-            kind = msg.get("type")
             if kind == "start":
                 state["start"] = msg
                 if on_start is not None:
                     on_start(msg)
             elif kind == "layout":
                 state["layout"] = msg
-            elif kind == "rows":
-                state["rows"] = int(msg["n"])
             elif kind == "error":
                 raise MasterError(msg["message"])
             elif kind == "done":
