@@ -190,3 +190,41 @@ def test_cosim_paper_runs_each_co_simulation_isolated(fmus, tmp_path, monkeypatc
     finally:
         runner.close()
     assert not Path(runner.child.work).exists()
+
+
+def test_a_signal_while_a_rows_message_is_handled_takes_the_interrupted_path(tmp_path):
+    """Ctrl-C between ``recv`` and the bookkeeping of a ``rows`` message (here: raised while
+    its count is read) is the interrupted run with what was recorded, not an escape that
+    reports "nothing written"."""
+    from cosim.engine.isolate import Progress, _run_in
+
+    class Bomb:
+        def __int__(self):
+            raise KeyboardInterrupt
+
+    class FakeChild:
+        killed = False
+        messages = [{"type": "start", "order": ["D", "F"], "t0": 0.0, "step": 1e-3,
+                     "algorithm": "gauss-seidel", "timing": []},
+                    {"type": "rows", "n": Bomb()}]
+
+        def send(self, msg):
+            pass
+
+        def recv(self, deadline):
+            return self.messages.pop(0)
+
+        def kill(self):
+            self.killed = True
+
+        def tail(self):
+            return ""
+
+    child = FakeChild()
+    try:
+        res = _run_in(child, Progress(tmp_path / "progress"), tmp_path / "record", "s.ssp", {},
+                      {}, None, None)
+    except KeyboardInterrupt:
+        pytest.fail("the interrupt escaped _run_in: the run would be reported as not started")
+    assert child.killed and res.status == "interrupted"
+    assert "interrupted (Ctrl-C or SIGTERM)" in res.error and res.order == ("D", "F")
