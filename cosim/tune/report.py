@@ -190,7 +190,7 @@ def write_report(out: Path, info: Mapping[str, Any], records: Sequence[Mapping[s
     :func:`cosim.tune.tuner.run_tune`)."""
     goal = info["goal"]
     rel = goal.get("baseline") is not None
-    base = Path(goal["baseline"]).name if rel else None  # a baseline TOML by its file name
+    base = info["baseline"]  # by its name or file name, as the controller
     q = goal["quantile"]
     qname = "worst draw" if q == 1.0 else f"{q:.0%} quantile over the draws"
     if rel:

@@ -79,8 +79,7 @@ SHIM_EXPORT void shim_params_out(const Controller *c, double *theta, double *rat
 }
 
 /* the numpy controller's state; vel: vel0, vel1, x_prev (3 p values), err_f (n p values);
- * mask (2 L flags, per
- * row left then right) or NULL (cold) */
+ * mask (2 L flags, per row left then right) or NULL (cold) */
 SHIM_EXPORT void shim_set_state(Controller *c, const double *theta, const double *rate,
                                 const double *z, const double *sign_s, const double *vel,
                                 double t, int has_t, const unsigned char *mask)
