@@ -44,7 +44,8 @@ class BankSystem:
     n_rows : int
         How many outputs (parameter vectors) share this system's firing.
     theta0 : tuple of float
-        Initial consequent of each row (every rule of row ``r`` starts at ``theta0[r]``).
+        Initial consequents: one per row (every rule of row ``r`` starts at ``theta0[r]``) or
+        one per row and rule (row-major, ``n_rows * n_rules`` values).
     """
 
     name: str
@@ -83,7 +84,8 @@ class FuzzyBank:
         self._entries_of = []  # per system: its (system, input) entries
         r = 0
         for sys_ in self.systems:
-            if len(sys_.slots) != len(sys_.partitions) or len(sys_.theta0) != sys_.n_rows:
+            if len(sys_.slots) != len(sys_.partitions) or len(sys_.theta0) not in (
+                    sys_.n_rows, sys_.n_rows * sys_.n_rules):
                 raise ValueError(f"{sys_.name}: slots/partitions/theta0 lengths do not match")
             self._entries_of.append(list(range(len(entries), len(entries) + len(sys_.slots))))
             entries.extend(zip(sys_.slots, sys_.partitions))
@@ -145,8 +147,9 @@ class FuzzyBank:
                             quad[2 * n_e, col] += k * c * c
             self._quad = quad
             self._one = np.ones(1)
-        self.theta0 = np.concatenate([np.repeat(np.asarray(s.theta0, float), s.n_rules)
-                                      for s in self.systems])
+        self.theta0 = np.concatenate([
+            np.asarray(s.theta0, float) if len(s.theta0) > s.n_rows or s.n_rules == 1
+            else np.repeat(np.asarray(s.theta0, float), s.n_rules) for s in self.systems])
         self._mask = None  # KM warm start (a cache: results do not depend on it)
 
     def system_slice(self, name: str) -> slice:

@@ -32,7 +32,7 @@ PRESET_NAMES = ("IT2-AFSTC-smooth", "IT2-AFSTC-smooth-noise", "IT2-AFSTC-robust-
 _HALF_PI = math.pi / 2
 #: the fields whose length follows n, p, k (a preset's must be given when those change)
 _DIMENSIONED = ("lam", "gamma_f", "gamma_g", "gamma_a", "gamma_b", "alpha", "beta", "mu",
-                "g_hat0", "state_radius", "s_radius", "phi")
+                "g_hat0", "state_radius", "s_radius", "phi", "gain_a0", "gain_b0")
 
 
 @dataclass(frozen=True)
@@ -88,6 +88,15 @@ class ControllerConfig:
         published). The reference is exact and the error slow, so the filter takes the
         measurement noise out of ``s`` at a lag of the error's own dynamics only, where a
         low-pass of the measured ``x`` would lag the whole trajectory.
+    gain_a0, gain_b0 : the super-twisting gains ``a_i``, ``b_i`` the fuzzy gain systems start
+        from (IT2-AFSTC only, beyond the paper; None = 0 for every output: theta_a = theta_b = 0,
+        DESIGN.md's reading of the paper): every rule of ``theta_a(i)`` starts at
+        ``-gain_a0_i`` and rule ``r`` of ``theta_b(i)``, centred at ``c_r`` on the universe
+        ``[-1, 1]`` of ``s_i / s_radius_i``, at ``-gain_b0_i c_r``, so the law starts as FSTC's
+        eq. 35 with ``alpha = gain_a0``, ``beta = gain_b0`` (its ``sign(s)`` smoothed by the
+        partition) and adapts from there (see :meth:`FuzzySuperTwisting.systems
+        <fmu_controller.reaching.FuzzySuperTwisting.systems>`); ``leakage`` then leaks
+        towards these gains.
     on_invalid : ``"raise"`` (a non-finite measurement raises ValueError) or ``"hold"`` (the step
         returns the last u and leaves the state untouched).
     """
@@ -128,6 +137,8 @@ class ControllerConfig:
     diff_lipschitz: float = 50.0
     vel_tau: float = 0.01
     err_tau: float = 0.0
+    gain_a0: tuple | None = None
+    gain_b0: tuple | None = None
     on_invalid: str = "raise"
 
     def __post_init__(self) -> None:
@@ -141,6 +152,12 @@ class ControllerConfig:
     def phi_values(self) -> tuple:
         """``phi`` with None read as 0 for every output."""
         return (0.0,) * self.p if self.phi is None else tuple(float(v) for v in self.phi)
+
+    @property
+    def gain0_values(self) -> tuple:
+        """``(gain_a0, gain_b0)`` with None read as 0 for every output."""
+        return tuple((0.0,) * self.p if v is None else tuple(float(x) for x in v)
+                     for v in (self.gain_a0, self.gain_b0))
 
     @property
     def g_input_indices(self) -> tuple:
@@ -274,8 +291,9 @@ def _preset_hint(base: dict, d: dict, merged: dict) -> str:
     if dims == own:
         return ""
     unused = {"fuzzy_super_twisting": ("alpha", "beta", "mu"),
-              "super_twisting": ("gamma_a", "gamma_b", "mu"),
-              "sign": ("gamma_a", "gamma_b", "alpha", "beta", "phi")}.get(merged["reaching"], ())
+              "super_twisting": ("gamma_a", "gamma_b", "mu", "gain_a0", "gain_b0"),
+              "sign": ("gamma_a", "gamma_b", "alpha", "beta", "phi", "gain_a0", "gain_b0"),
+              }.get(merged["reaching"], ())
     kept = sorted(k for k in _DIMENSIONED if k in base and k not in d and k not in unused)
     return (f" (the preset {base['name']!r} is sized for n, p, k = {own}; with n, p, k = "
             f"{dims} give its vector fields too: {kept})")
@@ -415,6 +433,9 @@ def _validate(c: ControllerConfig) -> None:
         if c.phi is not None:
             vector("phi", c.p, True, strict=False)
         vector("gamma_b", c.p, True, strict=False)
+        for fld in ("gain_a0", "gain_b0"):
+            if getattr(c, fld) is not None:
+                vector(fld, c.p, True, strict=False)
     elif c.reaching == "super_twisting":
         vector("alpha", c.p, True, strict=False)
         vector("beta", c.p, True, strict=False)

@@ -319,6 +319,15 @@ def _parameters(cfg, iface: Interface) -> list[dict]:
                    description="sigma-modification of every adaptation law towards the initial "
                                "estimate, theta' = law - leakage (theta - theta0); 0 = off, as "
                                "published (beyond the paper), >= 0"))
+    if cfg.reaching == "fuzzy_super_twisting":  # after them, for the same reason
+        a0, b0 = cfg.gain0_values
+        for gain, vals, what in (("a", a0, "alpha"), ("b", b0, "beta")):
+            for i in range(p):
+                out.append(var(f"gain_{gain}0[{i + 1}]", "Real", "parameter", float(vals[i]),
+                               unit="1", min=0.0,
+                               description=f"the super-twisting gain {gain}_{i + 1} the fuzzy "
+                                           f"gain system starts from (FSTC's {what}); 0 = "
+                                           "theta = 0, as published (beyond the paper), >= 0"))
     return out
 
 

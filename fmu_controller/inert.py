@@ -40,7 +40,8 @@ def inert_parameters(cfg: ControllerConfig) -> frozenset[str]:
     * the gains of the other reaching laws (``gamma_a``, ``gamma_b`` outside IT2-AFSTC,
       ``alpha``, ``beta`` outside FSTC, ``mu`` outside FSMC);
     * ``phi[i]`` for the sign law (no integral ``z``) and wherever the integral gain of output
-      ``i`` is zero (``z_i`` is then multiplied by 0: ``gamma_a[i] = 0`` keeps ``a_i = 0``);
+      ``i`` is zero (``z_i`` is then multiplied by 0: ``gamma_a[i] = 0`` with
+      ``gain_a0[i] = 0`` keeps ``a_i = 0``);
     * ``s_radius``, ``s_centre`` outside IT2-AFSTC (only its gain systems read ``s`` scaled);
     * ``vel_tau`` unless ``velocity = "lowpass"``, ``diff_lipschitz`` unless
       ``velocity = "levant"``.
@@ -56,8 +57,10 @@ def inert_parameters(cfg: ControllerConfig) -> frozenset[str]:
     gain = integral_gain_field(cfg)
     if gain is None:
         out |= _elements("phi", p)
-    else:
-        out |= {f"phi[{i + 1}]" for i, g in enumerate(getattr(cfg, gain)) if g == 0}
+    else:  # a_i stays 0 when it starts at 0 (gain_a0) and does not adapt (gamma_a)
+        a0 = cfg.gain0_values[0] if gain == "gamma_a" else (0.0,) * p
+        out |= {f"phi[{i + 1}]" for i, (g, g0) in enumerate(zip(getattr(cfg, gain), a0))
+                if g == 0 and g0 == 0}
     if cfg.reaching != "fuzzy_super_twisting":  # no gain systems: s_radius feeds nothing
         out |= _elements("s_radius", p) | _elements("s_centre", p)
     if cfg.velocity != "lowpass":

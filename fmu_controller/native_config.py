@@ -6,7 +6,8 @@ the number and shape of the sets, the type reduction, the reaching law and the o
 compile-time constants, so every array of the controller's state has a fixed size and the state
 holds no pointers. The values a user tunes (``lambda``, ``gamma_*``, ``alpha``/``beta``/``mu``,
 ``G_hat0``, the universes' radii and centres, and the options ``phi``, ``g_floor``,
-``velocity``, ``vel_tau``, ``diff_lipschitz``, ``err_tau``, ``leakage``) are not baked in:
+``velocity``, ``vel_tau``, ``diff_lipschitz``, ``err_tau``, ``leakage``, ``gain_a0``,
+``gain_b0``) are not baked in:
 they arrive as FMI parameters (``velocity`` as an FMI String). What
 :func:`~fmu_controller.inert.inert_parameters` says of them is rendered as tables over the
 run-time values it depends on (:func:`inert_tables`).
@@ -56,7 +57,8 @@ _KNOWN_FIELDS = frozenset((
     "gamma_b", "alpha", "beta", "mu", "g_hat0", "f_inputs", "g_inputs", "state_radius",
     "s_radius", "state_centre", "s_centre", "n_sets", "mf", "fou", "t1_width",
     "type_reduction", "leakage", "theta_bound", "u_max", "dead_zone", "on_invalid",
-    "phi", "g_floor", "velocity", "diff_lipschitz", "vel_tau", "err_tau"))
+    "phi", "g_floor", "velocity", "diff_lipschitz", "vel_tau", "err_tau", "gain_a0",
+    "gain_b0"))
 _REACHING = {"fuzzy_super_twisting": 1, "super_twisting": 2, "sign": 3}
 _MF = {"gauss_std": 1, "gauss_mean": 2, "triangular": 3}
 _TYPE_REDUCTION = {"km": 1, "nt": 2, "bmm": 3, "ekm": 4, "eiasc": 5, "exhaustive": 6}
@@ -165,6 +167,8 @@ def inert_tables(c: ControllerConfig, ranges: str = "vector") -> dict[str, Any]:
         changes: dict[str, Any] = {"velocity": velocity}
         if gain is not None:
             changes[gain] = tuple(0.0 if i in zero else 1.0 for i in range(c.p))
+        if gain == "gamma_a":  # a zero gain: a_i also starts at 0 (the C code checks both)
+            changes["gain_a0"] = (0.0,) * c.p
         return fmu_parameter_names(inert_parameters(c.replace(**changes)), c.p, ranges)
 
     base = {v: at(v, ()) for v in VELOCITY_SOURCES}

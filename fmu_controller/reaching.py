@@ -113,16 +113,27 @@ class FuzzySuperTwisting(ReachingLaw):
     """
 
     def __init__(self, gamma_a, gamma_b, n_sets=3, mf="gauss_std", it2=True, fou=(0.3, 0.5),
-                 t1_width=0.4) -> None:
+                 t1_width=0.4, gain0=None) -> None:
         ga, gb = np.asarray(gamma_a, float), np.asarray(gamma_b, float)
         self.p = ga.size
         self.gamma = np.concatenate([ga, gb])
         self.partition = make_partition(mf, 1.0, n_sets, it2=it2, fou=tuple(fou),
                                         t1_width=t1_width)
+        self.gain0 = gain0 if gain0 is not None else ((0.0,) * self.p, (0.0,) * self.p)
+        # the sets' centres on [-1, 1], as every partition family places them
+        self.centres = tuple(np.linspace(-1.0, 1.0, n_sets)) if n_sets > 1 else (0.0,)
 
     def systems(self, s_slot: int) -> list[BankSystem]:
-        return [BankSystem(f"{ab}[{i + 1}]", (s_slot + i,), (self.partition,), 1, (0.0,))
-                for ab in ("a", "b") for i in range(self.p)]
+        """``a[i]`` starts at ``-gain_a0_i`` on every rule, ``b[i]``'s rule ``r`` at
+        ``-gain_b0_i c_r`` (``c_r`` its centre on [-1, 1]): ``a_i = gain_a0_i`` and ``b_i``
+        near ``gain_b0_i`` away from ``s = 0`` (the paper's start, theta = 0, by default)."""
+        a0, b0 = self.gain0
+        centres = self.centres
+        return ([BankSystem(f"a[{i + 1}]", (s_slot + i,), (self.partition,), 1,
+                            (-float(a0[i]) + 0.0,)) for i in range(self.p)]
+                + [BankSystem(f"b[{i + 1}]", (s_slot + i,), (self.partition,), 1,
+                              tuple(-float(b0[i]) * float(c) + 0.0 for c in centres))
+                   for i in range(self.p)])
 
     def evaluate(self, s, z, y, s_adapt):
         p = self.p
@@ -145,4 +156,5 @@ def make_reaching_law(config) -> ReachingLaw:
     if config.reaching == "sign":
         return SignLaw(config.mu)
     return FuzzySuperTwisting(config.gamma_a, config.gamma_b, config.n_sets, config.mf,
-                              config.fuzzy == "it2", config.fou, config.t1_width)
+                              config.fuzzy == "it2", config.fou, config.t1_width,
+                              config.gain0_values)

@@ -55,6 +55,10 @@ def _option_changes(cfg, v: dict[str, Any]) -> dict[str, Any]:
     changes["diff_lipschitz"] = _real(v, "diff_lipschitz", True)
     changes["err_tau"] = _real(v, "err_tau", False)
     changes["leakage"] = _real(v, "leakage", False)
+    if cfg.reaching == "fuzzy_super_twisting":
+        for gain in ("a", "b"):
+            changes[f"gain_{gain}0"] = tuple(_real(v, f"gain_{gain}0[{i + 1}]", False)
+                                             for i in range(cfg.p))
     return changes
 
 

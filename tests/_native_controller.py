@@ -66,7 +66,8 @@ def flat_params(c: ControllerConfig) -> list[float]:
             + _vec(c.state_centre or (), c.n * p) + _vec(c.s_centre or (), p)
             + _vec(c.phi_values, p) + [float(c.g_floor), float(c.vel_tau),
                                        float(c.diff_lipschitz), float(c.err_tau),
-                                       float(c.leakage)])
+                                       float(c.leakage)]
+            + _vec(c.gain0_values[0], p) + _vec(c.gain0_values[1], p))
 
 
 def velocity_code(c: ControllerConfig) -> int:

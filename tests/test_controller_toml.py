@@ -34,7 +34,12 @@ EXAMPLES = sorted((ROOT / "examples").glob("*.toml")) + [
     ROOT / "examples" / "my_plant" / "controller.toml",  # the tutorial's (README)
     ROOT / "examples" / "my_plant" / "fstc.toml",  # its baseline for tune.toml
     ROOT / "examples" / "two_mass" / "controller.toml",
-    ROOT / "examples" / "two_mass" / "fstc.toml"] + sorted(  # the arm's tuning starts, results
+    ROOT / "examples" / "two_mass" / "fstc.toml"] + [  # the plants' tuning starts and results
+    ROOT / "examples" / plant / name for plant, names in (
+        ("my_plant", ("tune_start.toml", "tuned.toml", "fstc_tuned.toml")),
+        ("two_mass", ("tune_start.toml", "stage1.toml", "tuned.toml", "fstc_tuned.toml")))
+    for name in names] + sorted(
+    # the arm's tuning starts and results
     p for p in (ROOT / "cosim" / "specs").glob("*.toml") if "[controller]" in p.read_text())
 HALF_PI = math.pi / 2
 
@@ -51,7 +56,8 @@ def _readme_preset_toml() -> str:
 
 
 def _tomls() -> dict[str, dict]:
-    out = {f.name: tomllib.loads(f.read_text()) for f in EXAMPLES}
+    out = {(f.name if f.parent.name in ("examples", "specs") else f"{f.parent.name}/{f.name}"):
+           tomllib.loads(f.read_text()) for f in EXAMPLES}
     out.update({f"readme-{i}": tomllib.loads(t) for i, t in enumerate(_readme_tomls())})
     out.update({f"preset-{n}": {"controller": {"preset": n.replace("-", "")}}
                 for n in PAPER_RUN_NAMES + PRESET_NAMES})

@@ -34,8 +34,10 @@ TOML = tomllib.loads(EXAMPLE_TOML.read_text())
 CHANGED = {("TwoLinkArm", "mass_variation"): {"start": False},
            ("TwoLinkArm", "disturbance"): {"start": False}}
 #: Parameters added to every controller FMU since the recording, in order (issue 22: the
-#: low-pass of the tracking errors, the leakage that was built in before).
+#: low-pass of the tracking errors, the leakage that was built in before; then, for the
+#: fuzzy super-twisting law only, the gains its gain systems start from).
 ADDED = ("err_tau", "leakage")
+ADDED_FUZZY_ST = ("gain_a0[1]", "gain_a0[2]", "gain_b0[1]", "gain_b0[2]")
 
 
 def _golden(key: str) -> dict:
@@ -49,8 +51,11 @@ def _golden(key: str) -> dict:
 
 def _compare(got: dict, want: dict) -> None:
     controller = any(v["name"] == "lambda[1]" for v in want["variables"])
+    fuzzy_st = any(v["name"] == "gamma_a[1]" for v in want["variables"])
+    p = sum(v["name"].startswith("lambda[") for v in want["variables"])
     added = [v["name"] for v in got["variables"][len(want["variables"]):]]
-    assert added == (list(ADDED) if controller else [])
+    assert added == (list(ADDED) if controller else []) + (
+        [n for n in ADDED_FUZZY_ST if int(n[-2]) <= p] if fuzzy_st else [])
     assert len(got["variables"]) == len(want["variables"]) + len(added)
     for g, w in zip(got["variables"], want["variables"]):
         keys = [k for k in w if k != "description" or (got["model"], w["name"]) not in CHANGED]

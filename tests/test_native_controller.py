@@ -105,6 +105,14 @@ SHAPES = {
     "FSTC-err-lowpass-lowpass": paper_config("FSTC").replace(name="elp1", err_tau=0.005,
                                                              velocity="lowpass"),
     "FSMC-levant": paper_config("FSMC").replace(name="lv1", velocity="levant"),
+    # the gain systems started at FSTC's gains (issue 22), with leakage towards them and with
+    # 5 triangular sets (centres -1, -0.5, 0, 0.5, 1), gamma_a = 0 keeping a_i = gain_a0_i
+    "paper-gain0": ControllerConfig(name="g0", gain_a0=(2.0, 3.0), gain_b0=(6.0, 7.0),
+                                    leakage=0.05, phi=(0.5, 0.5)),
+    "p1-k1-gain0-triangular": config_from_dict({**_PENDULUM["controller"], "mf": "triangular",
+                                                "n_sets": 5, "gamma_a": [0.0],
+                                                "gain_a0": [2.0], "gain_b0": [6.0],
+                                                "phi": [1.0]}),
     "p1-k1-lowpass-phi": config_from_dict({**_PENDULUM["controller"], "velocity": "lowpass",
                                            "phi": [0.4]}),
     "preset-smooth": paper_config("IT2-AFSTC-smooth"),

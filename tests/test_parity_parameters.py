@@ -50,7 +50,7 @@ VALUES: dict[str, float | str] = {
     "sample_period": 2e-3, "lambda": 4.0, "gamma_f": 100.0, "gamma_g": 0.05,
     "gamma_a": 1000.0, "gamma_b": 60.0, "alpha": 5.0, "beta": 10.0, "mu": 4.0,
     "phi": 10.0, "g_floor": 3.0, "velocity": "levant", "vel_tau": 0.05, "diff_lipschitz": 20.0,
-    "err_tau": 0.02, "leakage": 0.05,
+    "err_tau": 0.02, "leakage": 0.05, "gain_a0": 1.5, "gain_b0": 4.0,
     "G_hat0[1,1]": 3.0, "G_hat0[1,2]": 0.3, "G_hat0[2,1]": -0.2, "G_hat0[2,2]": 4.0,
     "q_range": 1.0, "dq_range": 2.5, "s_range": 10.0,
     "q_centre": 0.2, "dq_centre": 0.3,

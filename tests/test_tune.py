@@ -122,6 +122,8 @@ def test_best_toml_is_a_controller_toml_that_builds(tuned):
     assert ct.config.s_radius == (best["s_range"], best["s_range"])
     assert ct.config.reaching == "fuzzy_super_twisting" and ct.interface.control == (
         "u[1]", "u[2]")
+    trial = json.loads((tuned / "out" / "tune.json").read_text())["best_trial"]
+    assert ct.description.startswith(f"Tuned by cosim tune (trial {trial}) from IT2AFSTC")
     proc = subprocess.run([sys.executable, str(ROOT / "build_fmus.py"), "--config",
                            "out/best.toml", "--name", "TunedArm", "--out", "built",
                            "--no-reference"], cwd=tuned, capture_output=True, text=True,
@@ -169,8 +171,30 @@ def test_interrupted_trials_are_asked_again(tmp_path):
     assert again.params == {"lambda[1]": 5.0} and again.user_attrs["requeued_from"] == 0
     with pytest.raises(TuneError, match="FMUs changed"):
         open_study(tmp_path, spec, dims, 1, True, {"tuned": "other"})
-    with pytest.raises(TuneError, match="already holds a tuning"):
+    with pytest.raises(TuneError, match=r"already holds a tuning \(study.journal\)"):
         open_study(tmp_path, spec, dims, 1, False, {"tuned": "h"})
+
+
+def test_an_earlier_sqlite_study_resumes_in_its_own_storage(tmp_path):
+    """A folder tuned before the journal (``study.db``) resumes there; no journal appears."""
+    import optuna
+
+    from cosim.tune.search import open_study
+    from cosim.tune.space import Dimension
+
+    spec = load_tune_spec(_folder(tmp_path) / "spec.toml")
+    dims = [Dimension("lambda[1]", "lam", 2.0, 20.0, True, 5.0)]
+    old = optuna.create_study(study_name="cosim-tune", storage=f"sqlite:///{tmp_path}/study.db")
+    old.set_user_attr("spec_hash", spec.spec_hash)
+    old.set_user_attr("fmu_hashes", {"tuned": "h"})
+    old.add_trial(optuna.trial.create_trial(
+        params={"lambda[1]": 7.0}, value=0.5,
+        distributions={"lambda[1]": optuna.distributions.FloatDistribution(2.0, 20.0, log=True)}))
+    with pytest.raises(TuneError, match=r"already holds a tuning \(study.db\)"):
+        open_study(tmp_path, spec, dims, 1, False, {"tuned": "h"})
+    study = open_study(tmp_path, spec, dims, 1, True, {"tuned": "h"})
+    assert [t.params for t in study.get_trials()] == [{"lambda[1]": 7.0}]
+    assert not (tmp_path / "study.journal").exists()
 
 
 def test_spec_errors_exit_2_naming_the_file_and_the_key(tmp_path):
@@ -206,12 +230,12 @@ def test_spec_paths_resolve_against_the_spec_and_a_toml_controller_builds_native
 
     d = tmp_path / "my plant"
     d.mkdir()
-    shutil.copy(ROOT / "examples" / "two_mass" / "controller.toml", d / "ctl.toml")
+    shutil.copy(ROOT / "examples" / "two_mass" / "tune_start.toml", d / "ctl.toml")
     shutil.copy(ROOT / "examples" / "two_mass" / "fstc.toml", d / "base line.toml")
     (d / "sys.ssp").write_bytes(b"")  # read by the tuning, not by the spec's parser
     text = (ROOT / "examples" / "two_mass" / "tune.toml").read_text()
     text = (text.replace('"build/two_mass.ssp"', '"sys.ssp"')
-            .replace('controller = "controller.toml"', 'controller = "ctl.toml"')
+            .replace('controller = "tune_start.toml"', 'controller = "ctl.toml"')
             .replace('baseline = "fstc.toml"', 'baseline = "base line.toml"'))
     (d / "t.toml").write_text(text)
     spec = load_tune_spec(d / "t.toml")
@@ -248,6 +272,7 @@ def test_the_example_spec_reads():
     # tuned against tuned: the tuned IT2-AFSTC on the tunings' validation draws, and a search
     # of its own, each against the tuned FSTC
     for name, trials in (("validate_paper_noise_tuned_vs_tuned.toml", 1),
+                         ("validate_paper_noise_refined_vs_tuned.toml", 1),
                          ("tune_paper_noise_vs_tuned_fstc.toml", 150)):
         vs = load_tune_spec(ROOT / "cosim" / "specs" / name)
         assert Path(vs.goal.baseline).name == "arm_noise_fstc_tuned.toml" and vs.trials == trials
@@ -260,11 +285,51 @@ def test_the_example_spec_reads():
                                                              "draw_sampling")} == \
         {k: v for k, v in vars(wide).items() if k not in ("raw", "spec_hash", "source",
                                                           "draw_sampling")}
+    # the second stage from the first's best, and the validations of its result: the same arm,
+    # sensor and goal; the 40 fresh draws from a seed no tuning used
+    refine = load_tune_spec(ROOT / "cosim" / "specs" / "tune_paper_noise_refine.toml")
+    assert Path(refine.controller).name == "arm_noise_tuned.toml"
+    assert refine.draw_sampling == "lhs" and refine.draws == 8
+    for name, seed in (("tune_paper_noise_refine.toml", wide.seed),
+                       ("validate_paper_noise_refined.toml", 40)):
+        vs = load_tune_spec(ROOT / "cosim" / "specs" / name)
+        assert vs.seed == seed, name
+        for key in ("random", "derived", "fixed", "sensor", "goal", "stop_time", "step"):
+            assert getattr(vs, key) == getattr(wide, key), (name, key)
+    levels = [load_tune_spec(ROOT / "cosim" / "specs" / f"validate_paper_noise{n}_levels.toml")
+              for n in ("", "_refined")]
+    assert Path(levels[1].controller).name == "arm_noise_refined.toml"
+    assert {k: v for k, v in vars(levels[0]).items() if k not in ("raw", "spec_hash", "source",
+                                                                  "controller")} == \
+        {k: v for k, v in vars(levels[1]).items() if k not in ("raw", "spec_hash", "source",
+                                                               "controller")}
     # both starts are controllers of the arm's interface with the options on
     for path in (wide.controller, fstc.controller):
         read = read_controller_toml(tomllib.loads(Path(path).read_text()))
         assert tuple(read.interface.state) == ARM_INTERFACE.state
         assert read.config.err_tau > 0 and read.config.leakage > 0
+
+
+@pytest.mark.parametrize("plant", ["my_plant", "two_mass"])
+def test_the_user_plants_tune_both_controllers_alike(plant):
+    """Each user plant's FSTC tuning has its IT2-AFSTC tuning's plant, draws, goal, seed and
+    budget (tuned against tuned); the IT2-AFSTC starts from FSTC's gains."""
+    folder = ROOT / "examples" / plant
+    it2, fstc = (load_tune_spec(folder / f) for f in ("tune.toml", "tune_fstc.toml"))
+    assert Path(fstc.controller).name == "fstc.toml" == Path(it2.goal.baseline).name
+    for key in ("system", "random", "derived", "fixed", "goal", "seed", "draws", "trials",
+                "validation_draws", "stop_time", "step", "ss_start", "metrics"):
+        assert getattr(fstc, key) == getattr(it2, key), key
+    start = read_controller_toml(tomllib.loads(Path(it2.controller).read_text())).config
+    base = read_controller_toml(tomllib.loads((folder / "fstc.toml").read_text())).config
+    assert start.gain0_values == (base.alpha, base.beta)
+    extra = ["tuned_vs_tuned.toml"] + (["tune_refine.toml"] if plant == "two_mass" else [])
+    for name in extra:  # the same plant and seed: the same 20 validation draws
+        vs = load_tune_spec(folder / name)
+        for key in ("system", "random", "derived", "fixed", "seed", "stop_time", "metrics"):
+            assert getattr(vs, key) == getattr(it2, key), (name, key)
+    assert Path(load_tune_spec(folder / "tuned_vs_tuned.toml").goal.baseline).name == \
+        "fstc_tuned.toml"
 
 
 def test_validation_draws_and_noise_seeds_are_apart_from_the_search(tuned, tmp_path):
@@ -439,5 +504,34 @@ def test_best_toml_keeps_each_channel_of_a_vector_range():
                               "state_range[3]": 2.0})
     assert out["s_radius"] == [0.3, 0.2] and out["lam"] == [5.0, 4.0]
     assert out["state_radius"] == [1.0, 1.0, 2.0, 1.0]
+    assert config_values(cfg, {"gain_b0[2]": 6.0})["gain_b0"] == [0.0, 6.0]  # None: 0 each
     arm = config_values(cfg, {"s_range": 0.4, "dq_range": 3.0})
     assert arm["s_radius"] == [0.4, 0.4] and arm["state_radius"] == [1.0, 1.0, 3.0, 3.0]
+
+
+def test_the_tv_bound_is_its_own_when_tv_ratio_is_given(tmp_path):
+    """``tv_ratio`` bounds the TV ratio on its own (a plant whose ideal torque has more TV
+    than the baseline's lagging one); the chattering index keeps ``chattering_ratio``."""
+    from cosim.tune.score import draw_measures
+
+    base = {"status": "bounded", "rms_e_ss[1]": 0.3, "chattering_ss[1]": 1.0,
+            "tv_u_per_s_ss[1]": 1.0}
+    run = {"status": "bounded", "rms_e_ss[1]": 0.09, "chattering_ss[1]": 0.9,
+           "tv_u_per_s_ss[1]": 1.03}
+    goals = {}
+    for name, extra in (("one", ""), ("tv", "tv_ratio = 1.05\n")):
+        (tmp_path / f"{name}.toml").write_text(
+            SPEC.format(controller="IT2AFSTC", space=SPACE) + extra)
+        goals[name] = load_tune_spec(tmp_path / f"{name}.toml").goal
+    assert goals["one"].tv_ratio == 1.0 and goals["tv"].tv_ratio == 1.05
+    one, tv = (draw_measures(run, base, goals[k], 1) for k in ("one", "tv"))
+    assert not one["met"] and one["c_norm"] == pytest.approx(1.03)
+    assert tv["met"] and tv["c_norm"] == pytest.approx(1.03 / 1.05) and tv["chattering"] == 1.03
+    rough = draw_measures({**run, "chattering_ss[1]": 1.2}, base, goals["tv"], 1)
+    assert not rough["met"] and rough["c_norm"] == pytest.approx(1.2)
+    (tmp_path / "abs.toml").write_text(
+        SPEC.format(controller="IT2AFSTC", space=SPACE).replace(
+            'baseline = "FSTC"\ntracking_ratio = 3.0\nchattering_ratio = 1.0',
+            "rms_e_ss = 0.01\ntv_ratio = 1.05"))
+    with pytest.raises(TuneError, match=r"\[tune.goal\] tv_ratio need a baseline"):
+        load_tune_spec(tmp_path / "abs.toml")

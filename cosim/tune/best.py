@@ -99,13 +99,16 @@ def toml_text(tables: Mapping[str, Mapping[str, Any]], header: str = "") -> str:
 def write_best_toml(path: Path, config: Mapping[str, Any], fmu: Mapping[str, Any],
                     values: Mapping[str, float], name: str, header: str = "") -> Path:
     """Write the tuned controller (``values``: FMU parameter -> value) as a controller TOML
-    and check that the one reader reads it back."""
+    and check that the one reader reads it back. ``header`` (where it came from) is the
+    file's first comment and the FMU's description: the start's description would describe
+    the start."""
     from fmu_controller.toml_config import read_controller_toml
 
     cfg = config_values(config, values)
     cfg["name"] = name
-    fmu_table = {k: v for k, v in fmu.items() if k in ("description", "variables", "units")}
-    doc = {"fmu": {"name": name.replace("-", "").replace(" ", ""), **fmu_table},
+    fmu_table = {k: v for k, v in fmu.items() if k in ("variables", "units")}
+    doc = {"fmu": {"name": name.replace("-", "").replace(" ", ""),
+                   **({"description": header} if header else {}), **fmu_table},
            "controller": cfg}
     text = toml_text(doc, header)
     import tomllib

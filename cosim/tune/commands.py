@@ -22,7 +22,7 @@ def add_tune_parser(subparsers: Any) -> argparse.ArgumentParser:
         description="Search the controller's parameters ([tune.space]) for the goal "
                     "([tune.goal]) over uncertainty draws, on a local dask cluster or an "
                     "existing scheduler; writes best.toml, trials.csv, validation.csv and "
-                    "report.md; study.db keeps the state (--resume).")
+                    "report.md; study.journal keeps the state (--resume).")
     p.add_argument("spec", help="tuning spec (TOML with a [tune] table)")
     p.add_argument("--out", required=True, help="output folder")
     add_cluster_options(p)
@@ -67,7 +67,12 @@ def _tune(args: argparse.Namespace) -> int:
         print(f"cosim tune: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"cosim tune: interrupted; the finished trials are in {args.out}/study.db; "
+        from pathlib import Path
+
+        from .search import study_file
+
+        where = study_file(Path(args.out)) or Path(args.out)
+        print(f"cosim tune: interrupted; the finished trials are in {where}; "
               "continue with --resume", file=sys.stderr)
         return 130
     return 0

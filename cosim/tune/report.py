@@ -184,6 +184,13 @@ def _plot(out: Path, records: Sequence[Mapping[str, Any]], best: int | None,
     return name
 
 
+def _bounds(goal: Mapping[str, Any]) -> str:
+    """The relative chattering bound as the report states it: one factor, or the chattering
+    index's and the TV's when ``tv_ratio`` differs."""
+    c, tv = goal["chattering_ratio"], goal.get("tv_ratio", goal["chattering_ratio"])
+    return f"{c:g}x" if tv == c else f"{c:g}x (chattering) and {tv:g}x (TV)"
+
+
 def write_report(out: Path, info: Mapping[str, Any], records: Sequence[Mapping[str, Any]],
                  validation: Mapping[str, Any] | None) -> Path:
     """``report.md`` and ``fig_front.png`` of a tuning (``info``: the run's summary, see
@@ -211,7 +218,7 @@ def write_report(out: Path, info: Mapping[str, Any], records: Sequence[Mapping[s
          f"{info['system']}; controller tuned: {info['controller']}",
          "- goal: " + (f"every channel's RMS e_ss {goal['tracking_ratio']:g}x better than "
                         f"{base}'s, chattering and TV per second at most "
-                        f"{goal['chattering_ratio']:g}x its" if rel else
+                        f"{_bounds(goal)} its" if rel else
                         f"RMS e_ss <= {goal['rms_e_ss']:g}" +
                         (f", chattering <= {goal['chattering']:g}" if goal.get("chattering")
                          else "") + (f", TV/s <= {goal['tv_per_s']:g}" if goal.get("tv_per_s")
@@ -265,7 +272,7 @@ def write_report(out: Path, info: Mapping[str, Any], records: Sequence[Mapping[s
             L += ["", f"Tracking: max over the channels of RMS e_ss / {base}'s "
                   f"(below {1 / goal['tracking_ratio']:.3g} meets the goal); chattering: max "
                   f"over the channels of the chattering index and TV per second / "
-                  f"{base}'s (at most {goal['chattering_ratio']:g})."]
+                  f"{base}'s (at most {_bounds(goal)})."]
     fr = front(records)
     L += ["", "## Trials and front", "", f"![tracking against chattering]({fig})", "",
           "| front trial | tracking | chattering | objective |", "| --- | --- | --- | --- |"]
@@ -273,7 +280,7 @@ def write_report(out: Path, info: Mapping[str, Any], records: Sequence[Mapping[s
         L.append(f"| {r['trial']} | {_f(r['score']['tracking'])} | "
                  f"{_f(r['score']['chattering'])} | {_f(r['value'])} |")
     L += ["", "Files: `trials.csv` (every trial: parameters, per-draw metrics), "
-          "`validation.csv`, `best.toml`, `study.db` (optuna; `--resume` continues it), "
+          "`validation.csv`, `best.toml`, `study.journal` (optuna; `--resume` continues it), "
           "`tune.json`.", ""]
     path = out / "report.md"
     path.write_text("\n".join(L))

@@ -8,10 +8,12 @@ Per draw, against the baseline's run on the same draw (same plant, same noise se
 
 or, for absolute goals, ``T_d = max_i rms_e_ss_i`` and ``C_d = max_i max(chattering_ss_i /
 chattering, tv_u_per_s_ss_i / tv_per_s)``. Each is normalised by its target (``1 /
-tracking_ratio`` and ``chattering_ratio``; ``rms_e_ss``; 1), so a draw meets the goal when it is
-bounded and both are at most 1. Over the draws the robust value is the ``quantile`` (1 = the
-worst draw), never the mean. The scalar the optimiser minimises is
-``log10 T_q + penalty * max(0, log10 C_q)``: tracking, with the chattering bound as a penalty.
+tracking_ratio``; the chattering ratios by ``chattering_ratio`` and the TV ratios by
+``tv_ratio``, which defaults to ``chattering_ratio``; ``rms_e_ss``; 1), so a draw meets the goal
+when it is bounded and both are at most 1; ``C_d`` itself stays the larger raw ratio. Over
+the draws the robust value is the ``quantile`` (1 = the worst draw), never the mean. The
+scalar the optimiser minimises is ``log10 T_q + penalty * max(0, log10 C_q)``: tracking, with
+the chattering bound as a penalty.
 A draw that diverged or failed counts as +inf (the objective is then :data:`FAILED`).
 """
 
@@ -77,9 +79,11 @@ def draw_measures(row: Mapping[str, Any], base: Mapping[str, Any] | None, goal: 
         bc = _channels(base, "chattering_ss", n)
         btv = _channels(base, "tv_u_per_s_ss", n)
         t = max(_ratio(a, b) for a, b in zip(e, be))
-        ch = max(max(_ratio(a, b), _ratio(x, y)) for a, b, x, y in zip(c, bc, tv, btv))
+        rc = [_ratio(a, b) for a, b in zip(c, bc)]
+        rtv = [_ratio(x, y) for x, y in zip(tv, btv)]
+        ch = max(max(a, b) for a, b in zip(rc, rtv))
         t_norm = t * float(goal.tracking_ratio)
-        c_norm = ch / float(goal.chattering_ratio)
+        c_norm = max(max(rc) / float(goal.chattering_ratio), max(rtv) / float(goal.tv_ratio))
     else:
         t = max(e)
         bounds = [(c, goal.chattering), (tv, goal.tv_per_s)]

@@ -1,9 +1,11 @@
 """The optimiser and the tuning loop: optuna over the controller's parameters, resumable.
 
-The study lives in ``DIR/study.db`` (optuna's RDB storage on SQLite): every finished trial,
-its parameters, its per-draw metrics (user attributes), the baseline's runs and the
-validation are in it, so an interrupted tuning loses nothing but the runs of the batches in
-flight: ``--resume`` marks their trials failed and asks for their parameters again.
+The study lives in ``DIR/study.journal`` (optuna's journal storage: an append-only file,
+about 4 ms per trial where its SQLite storage costs 31, which the client's share of the cores
+paid for): every finished trial, its parameters, its per-draw metrics (user attributes), the
+baseline's runs and the validation are in it, so an interrupted tuning loses nothing but the
+runs of the batches in flight: ``--resume`` marks their trials failed and asks for their
+parameters again. A folder from before (``DIR/study.db``, SQLite) resumes in its own storage.
 Trials go in batches (``[tune] batch``, default enough trials to keep the workers busy), every
 trial's draws as one set of tasks on the dask cluster, two batches in flight; TPE runs with
 the constant liar so the trials in flight differ, CMA-ES starts from the controller's own
@@ -25,9 +27,28 @@ from .score import DRAW_KEYS, draw_measures, score_trial
 from .space import Dimension
 from .spec import TuneError, TuneSpec
 
-__all__ = ["STUDY_NAME", "make_sampler", "open_study", "run_search", "trial_records"]
+__all__ = ["STUDY_FILES", "STUDY_NAME", "make_sampler", "open_study", "run_search",
+           "study_file", "trial_records"]
 
 STUDY_NAME = "cosim-tune"
+#: The study's file in the output folder: the journal, or the SQLite file of earlier tunings.
+STUDY_FILES = ("study.journal", "study.db")
+
+
+def study_file(out: Path) -> Path | None:
+    """The study's file in ``out`` (a journal or an earlier tuning's SQLite), None if none."""
+    return next((out / f for f in STUDY_FILES if (out / f).is_file()), None)
+
+
+def _storage(path: Path) -> Any:
+    import optuna
+
+    if path.suffix == ".db":
+        return optuna.storages.RDBStorage(f"sqlite:///{path.resolve()}",
+                                          engine_kwargs={"connect_args": {"timeout": 60}})
+    from optuna.storages.journal import JournalFileBackend
+
+    return optuna.storages.JournalStorage(JournalFileBackend(str(path)))
 
 
 def make_sampler(spec: TuneSpec, dims: Sequence[Dimension], batch: int) -> Any:
@@ -47,20 +68,20 @@ def make_sampler(spec: TuneSpec, dims: Sequence[Dimension], batch: int) -> Any:
 
 def open_study(out: Path, spec: TuneSpec, dims: Sequence[Dimension], batch: int,
                resume: bool, fmu_hashes: Mapping[str, Any]) -> Any:
-    """The study in ``out/study.db``: new (refused when one exists without ``resume``) or
-    resumed (refused when the spec or the FMUs changed); stale running trials recovered."""
+    """The study in ``out`` (:func:`study_file`): new (refused when one exists without
+    ``resume``) or resumed (refused when the spec or the FMUs changed); stale running trials
+    recovered."""
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    db = out / "study.db"
-    exists = db.is_file()
+    found = study_file(out)
+    exists = found is not None
     if exists and not resume:
-        raise TuneError(f"{out} already holds a tuning (study.db): use --resume to continue "
-                        "it or choose another --out")
+        raise TuneError(f"{out} already holds a tuning ({found.name}): use --resume to "
+                        "continue it or choose another --out")
     if resume and not exists:
-        raise TuneError(f"{out}: nothing to resume (no study.db)")
-    storage = optuna.storages.RDBStorage(f"sqlite:///{db.resolve()}",
-                                         engine_kwargs={"connect_args": {"timeout": 60}})
+        raise TuneError(f"{out}: nothing to resume (no {' or '.join(STUDY_FILES)})")
+    storage = _storage(found or out / STUDY_FILES[0])
     study = optuna.create_study(study_name=STUDY_NAME, storage=storage, direction="minimize",
                                 sampler=make_sampler(spec, dims, batch), load_if_exists=True)
     attrs = study.user_attrs

@@ -136,8 +136,8 @@ def config_values(config: Mapping[str, Any], values: Mapping[str, float]) -> dic
         fld = _field_of(name)
         if fld is None:
             raise TuneError(f"parameter {name}: not a configuration field")
-        if fld == "phi" and fld not in out:
-            out["phi"] = [0.0] * p
+        if fld in ("phi", "gain_a0", "gain_b0") and fld not in out:  # None: 0 per channel
+            out[fld] = [0.0] * p
         cur = out.get(fld)
         if not idx:
             out[fld] = [x] * len(cur) if isinstance(cur, list) else x

@@ -13,8 +13,9 @@ Layout (every key is checked; an error names the file, the table and the key)::
     [tune.fixed], [tune.random], [tune.derived]
                     the uncertainty, in the campaign spec's syntax (cosim.campaign.spec)
     [tune.sensor]   noise_std, quantum (one value per measured channel), delay
-    [tune.goal]     baseline, tracking_ratio, chattering_ratio, quantile, penalty, or absolute
-                    bounds rms_e_ss, chattering, tv_per_s
+    [tune.goal]     baseline, tracking_ratio, chattering_ratio, tv_ratio (the TV's own bound;
+                    chattering_ratio's by default), quantile, penalty, or absolute bounds
+                    rms_e_ss, chattering, tv_per_s
     [tune.metrics]  as a campaign's [metrics] (required for an SSP system)
 
 The uncertainty tables are checked by the campaign's own parser (:func:`campaign_raw` builds
@@ -51,8 +52,8 @@ _TUNE_KEYS = {"system", "controller", "controller_component", "sensor_component"
               "validation_draws",
               "sampler", "batch", "timeout_s", "space", "fixed", "random", "derived", "sensor",
               "goal", "metrics"}
-_GOAL_KEYS = {"baseline", "tracking_ratio", "chattering_ratio", "quantile", "penalty",
-              "rms_e_ss", "chattering", "tv_per_s"}
+_GOAL_KEYS = {"baseline", "tracking_ratio", "chattering_ratio", "tv_ratio", "quantile",
+              "penalty", "rms_e_ss", "chattering", "tv_per_s"}
 _SENSOR_KEYS = {"noise_std", "quantum", "delay"}
 #: Largest trial budget, draws per trial and validation draws.
 MAX_TRIALS, MAX_DRAWS = 100_000, 10_000
@@ -83,6 +84,7 @@ class Goal:
     baseline: str | None
     tracking_ratio: float | None
     chattering_ratio: float | None
+    tv_ratio: float | None
     quantile: float
     penalty: float
     rms_e_ss: float | None
@@ -207,7 +209,7 @@ def _goal(g: dict[str, Any]) -> Goal:
                         "name (a preset FMU name) or an .fmu path")
     if baseline is None and "rms_e_ss" not in absolute:
         raise TuneError("spec: [tune.goal] absolute bounds need rms_e_ss (the tracking bound)")
-    rel = {k: g[k] for k in ("tracking_ratio", "chattering_ratio") if k in g}
+    rel = {k: g[k] for k in ("tracking_ratio", "chattering_ratio", "tv_ratio") if k in g}
     if baseline is None and rel:
         raise TuneError(f"spec: [tune.goal] {', '.join(rel)} need a baseline")
     pos = {k: _num(f"[tune.goal] {k}", v, 0.0, open_lo=True) for k, v in {**absolute,
@@ -216,6 +218,7 @@ def _goal(g: dict[str, Any]) -> Goal:
         baseline=baseline,
         tracking_ratio=pos.get("tracking_ratio", 1.0) if baseline else None,
         chattering_ratio=pos.get("chattering_ratio", 1.0) if baseline else None,
+        tv_ratio=pos.get("tv_ratio", pos.get("chattering_ratio", 1.0)) if baseline else None,
         quantile=_num("[tune.goal] quantile", g.get("quantile", 1.0), 0.0, 1.0, open_lo=True),
         penalty=_num("[tune.goal] penalty", g.get("penalty", 10.0), 0.0),
         rms_e_ss=pos.get("rms_e_ss"), chattering=pos.get("chattering"),

@@ -19,7 +19,7 @@ from .best import start_config, write_best_toml
 from .evaluate import BASELINE, TUNED, Evaluator, controller_fmu
 from .report import summarise_validation, write_report, write_trials_csv, write_validation_csv
 from .score import draw_measures
-from .search import baseline_rows, open_study, run_search, trial_records
+from .search import STUDY_FILES, baseline_rows, open_study, run_search, study_file, trial_records
 from .space import resolve_space
 from .spec import TuneError, TuneSpec, load_tune_spec
 
@@ -99,7 +99,7 @@ def run_tune(spec: TuneSpec | str | os.PathLike, out: str | os.PathLike,
     spec : TuneSpec or path-like
         The spec or its TOML file.
     out : path-like
-        Output folder (``study.db`` there holds the tuning's state).
+        Output folder (``study.journal`` there holds the tuning's state).
     workers, scheduler : optional
         A local cluster of ``workers`` processes, or an existing scheduler's address.
     resume : bool
@@ -120,11 +120,12 @@ def run_tune(spec: TuneSpec | str | os.PathLike, out: str | os.PathLike,
         raise TuneError(f"--trials = {budget}: must be >= 1")
     outp = Path(out)
     outp.mkdir(parents=True, exist_ok=True)
-    if (outp / "study.db").is_file() and not resume:
-        raise TuneError(f"{outp} already holds a tuning (study.db): use --resume to continue "
-                        "it or choose another --out")
-    if resume and not (outp / "study.db").is_file():
-        raise TuneError(f"{outp}: nothing to resume (no study.db)")
+    found = study_file(outp)
+    if found is not None and not resume:
+        raise TuneError(f"{outp} already holds a tuning ({found.name}): use --resume to "
+                        "continue it or choose another --out")
+    if resume and found is None:
+        raise TuneError(f"{outp}: nothing to resume (no {' or '.join(STUDY_FILES)})")
     fmus = {TUNED: controller_fmu(spec.controller, spec, outp)}
     if spec.goal.relative:
         fmus[BASELINE] = controller_fmu(spec.goal.baseline, spec, outp)
@@ -163,7 +164,8 @@ def run_tune(spec: TuneSpec | str | os.PathLike, out: str | os.PathLike,
             "optuna": optuna.__version__, "draws": spec.draws, "stop_time": spec.stop_time,
             "step": spec.step, "trials": budget, "batch": batch,
             "goal": {k: getattr(spec.goal, k) for k in ("baseline", "tracking_ratio",
-                                                        "chattering_ratio", "quantile",
+                                                        "chattering_ratio", "tv_ratio",
+                                                        "quantile",
                                                         "rms_e_ss", "chattering",
                                                         "tv_per_s")},
             "dims": [vars(d) for d in dims], "best_trial": best["trial"] if best else None,

@@ -215,9 +215,18 @@ void controller_init(Controller *c, const ControllerParams *params)
 #if CTL_REACHING == CTL_REACHING_FUZZY_SUPER_TWISTING
         c->neg_gamma[CTL_P + CTL_P * CTL_K + i] = -params->gamma_a[i];
         c->neg_gamma[CTL_P + CTL_P * CTL_K + CTL_P + i] = -params->gamma_b[i];
+        row_theta0[CTL_P + CTL_P * CTL_K + i] = -params->gain_a0[i] + 0.0;
 #endif
     }
     bank_init(&c->bank, params->state_radius, row_theta0);
+#if CTL_REACHING == CTL_REACHING_FUZZY_SUPER_TWISTING
+    /* FuzzySuperTwisting.systems: rule j of b[i] starts at -gain_b0_i c_j, c_j the centre of
+     * set j on [-1, 1], the universe of the gain systems' input s_i / s_radius_i */
+    for (i = 0; i < CTL_P; ++i)
+        for (j = 0; j < CTL_N_SETS; ++j)
+            c->bank.theta0[BANK_SYS_THETA0[2 + CTL_P + i] + j] =
+                -params->gain_b0[i] * c->bank.part[CTL_NP + i].centers[j] + 0.0;
+#endif
     controller_reset(c);
 }
 

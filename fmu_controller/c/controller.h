@@ -44,6 +44,8 @@ typedef struct {
     double diff_lipschitz;         /* L of Levant's differentiator (> 0) */
     double err_tau;                /* time constant of the error low-pass (s, 0: off) */
     double leakage;                /* sigma-modification rate towards theta0 (0: off) */
+    double gain_a0[CTL_P];         /* the gains a_i, b_i the fuzzy gain systems start from */
+    double gain_b0[CTL_P];         /* (IT2-AFSTC; 0: theta = 0, as published) */
     int velocity;                  /* CTL_VELOCITY_* */
 } ControllerParams;
 

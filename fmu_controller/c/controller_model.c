@@ -108,7 +108,7 @@ static int read_parameters(const ModelValues *values, int first, int count, int 
 
 /* fmu_slaves._option_changes: phi[i] >= 0 (not for the sign law), g_floor >= 0, velocity
  * one of config.VELOCITY_SOURCES (an FMI String), vel_tau > 0, diff_lipschitz > 0,
- * err_tau >= 0, leakage >= 0. */
+ * err_tau >= 0, leakage >= 0, gain_a0, gain_b0 >= 0 (IT2-AFSTC). */
 static int option_parameters(const ModelValues *v, ControllerParams *p,
                              const ModelLogger *logger)
 {
@@ -133,7 +133,12 @@ static int option_parameters(const ModelValues *v, ControllerParams *p,
     return read_parameter(v, R_vel_tau, NEED_POSITIVE, &p->vel_tau, logger) ||
            read_parameter(v, R_diff_lipschitz, NEED_POSITIVE, &p->diff_lipschitz, logger) ||
            read_parameter(v, R_err_tau, NEED_NONNEGATIVE, &p->err_tau, logger) ||
-           read_parameter(v, R_leakage, NEED_NONNEGATIVE, &p->leakage, logger);
+           read_parameter(v, R_leakage, NEED_NONNEGATIVE, &p->leakage, logger)
+#if CTL_REACHING == CTL_REACHING_FUZZY_SUPER_TWISTING
+           || read_parameters(v, R_gain_a0, CTL_P, NEED_NONNEGATIVE, p->gain_a0, logger)
+           || read_parameters(v, R_gain_b0, CTL_P, NEED_NONNEGATIVE, p->gain_b0, logger)
+#endif
+           ;
 }
 
 /* ControllerConfig's validation of the options (config._validate): the projection keeps the
@@ -176,7 +181,7 @@ static void warn_inert(const ModelValues *v, const ControllerParams *p,
         inert[j] = base[p->velocity][j];
     for (i = 0; i < CTL_P; ++i) {
 #if CTL_INTEGRAL_GAIN == 1
-        const int zero = p->gamma_a[i] == 0.0;
+        const int zero = p->gamma_a[i] == 0.0 && p->gain_a0[i] == 0.0;
 #elif CTL_INTEGRAL_GAIN == 2
         const int zero = p->alpha[i] == 0.0;
 #else
