@@ -311,10 +311,17 @@ def test_the_example_spec_reads():
 
 
 @pytest.mark.parametrize("plant", ["my_plant", "two_mass"])
-def test_the_user_plants_tune_both_controllers_alike(plant):
+def test_the_user_plants_tune_both_controllers_alike(plant, tmp_path):
     """Each user plant's FSTC tuning has its IT2-AFSTC tuning's plant, draws, goal, seed and
-    budget (tuned against tuned); the IT2-AFSTC starts from FSTC's gains."""
-    folder = ROOT / "examples" / plant
+    budget (tuned against tuned); the IT2-AFSTC starts from FSTC's gains. (The specs read
+    in a copy of the folder, with a stand-in for the SSP that the README's steps build.)"""
+    folder = tmp_path / plant
+    folder.mkdir()
+    for f in (ROOT / "examples" / plant).glob("*.toml"):
+        shutil.copy(f, folder)
+    (folder / "build").mkdir()
+    (folder / "build" / {"my_plant": "pendulum.ssp", "two_mass": "two_mass.ssp"}[plant]
+     ).write_bytes(b"")
     it2, fstc = (load_tune_spec(folder / f) for f in ("tune.toml", "tune_fstc.toml"))
     assert Path(fstc.controller).name == "fstc.toml" == Path(it2.goal.baseline).name
     for key in ("system", "random", "derived", "fixed", "goal", "seed", "draws", "trials",
