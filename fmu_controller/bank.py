@@ -148,7 +148,7 @@ class FuzzyBank:
             self._quad = quad
             self._one = np.ones(1)
         self.theta0 = np.concatenate([
-            np.asarray(s.theta0, float) if len(s.theta0) > s.n_rows or s.n_rules == 1
+            np.asarray(s.theta0, float) if len(s.theta0) == s.n_rows * s.n_rules
             else np.repeat(np.asarray(s.theta0, float), s.n_rules) for s in self.systems])
         self._mask = None  # KM warm start (a cache: results do not depend on it)
 

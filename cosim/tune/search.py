@@ -27,8 +27,8 @@ from .score import DRAW_KEYS, draw_measures, score_trial
 from .space import Dimension
 from .spec import TuneError, TuneSpec
 
-__all__ = ["STUDY_FILES", "STUDY_NAME", "make_sampler", "open_study", "run_search",
-           "study_file", "trial_records"]
+__all__ = ["STUDY_FILES", "STUDY_NAME", "check_folder", "make_sampler", "open_study",
+           "run_search", "study_file", "trial_records"]
 
 STUDY_NAME = "cosim-tune"
 #: The study's file in the output folder: the journal, or the SQLite file of earlier tunings.
@@ -38,6 +38,18 @@ STUDY_FILES = ("study.journal", "study.db")
 def study_file(out: Path) -> Path | None:
     """The study's file in ``out`` (a journal or an earlier tuning's SQLite), None if none."""
     return next((out / f for f in STUDY_FILES if (out / f).is_file()), None)
+
+
+def check_folder(out: Path, resume: bool) -> Path | None:
+    """The study's file in ``out`` after checking it fits ``resume``: a second tuning in the
+    same folder without ``--resume`` is refused, and so is a resume with nothing there."""
+    found = study_file(out)
+    if found is not None and not resume:
+        raise TuneError(f"{out} already holds a tuning ({found.name}): use --resume to "
+                        "continue it or choose another --out")
+    if resume and found is None:
+        raise TuneError(f"{out}: nothing to resume (no {' or '.join(STUDY_FILES)})")
+    return found
 
 
 def _storage(path: Path) -> Any:
@@ -74,13 +86,8 @@ def open_study(out: Path, spec: TuneSpec, dims: Sequence[Dimension], batch: int,
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    found = study_file(out)
+    found = check_folder(out, resume)
     exists = found is not None
-    if exists and not resume:
-        raise TuneError(f"{out} already holds a tuning ({found.name}): use --resume to "
-                        "continue it or choose another --out")
-    if resume and not exists:
-        raise TuneError(f"{out}: nothing to resume (no {' or '.join(STUDY_FILES)})")
     storage = _storage(found or out / STUDY_FILES[0])
     study = optuna.create_study(study_name=STUDY_NAME, storage=storage, direction="minimize",
                                 sampler=make_sampler(spec, dims, batch), load_if_exists=True)

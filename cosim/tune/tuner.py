@@ -19,7 +19,7 @@ from .best import start_config, write_best_toml
 from .evaluate import BASELINE, TUNED, Evaluator, controller_fmu
 from .report import summarise_validation, write_report, write_trials_csv, write_validation_csv
 from .score import draw_measures
-from .search import STUDY_FILES, baseline_rows, open_study, run_search, study_file, trial_records
+from .search import baseline_rows, check_folder, open_study, run_search, trial_records
 from .space import resolve_space
 from .spec import TuneError, TuneSpec, load_tune_spec
 
@@ -120,12 +120,7 @@ def run_tune(spec: TuneSpec | str | os.PathLike, out: str | os.PathLike,
         raise TuneError(f"--trials = {budget}: must be >= 1")
     outp = Path(out)
     outp.mkdir(parents=True, exist_ok=True)
-    found = study_file(outp)
-    if found is not None and not resume:
-        raise TuneError(f"{outp} already holds a tuning ({found.name}): use --resume to "
-                        "continue it or choose another --out")
-    if resume and found is None:
-        raise TuneError(f"{outp}: nothing to resume (no {' or '.join(STUDY_FILES)})")
+    check_folder(outp, resume)  # before any build
     fmus = {TUNED: controller_fmu(spec.controller, spec, outp)}
     if spec.goal.relative:
         fmus[BASELINE] = controller_fmu(spec.goal.baseline, spec, outp)
