@@ -43,12 +43,13 @@ def python_fmu_dir(workdir: Path) -> Path:
     return build_paper_fmus(Path(workdir) / "fmus")
 
 
-def native_fmu_dir(workdir: Path) -> Path:
-    """The FMI 2.0 native paper FMUs in ``workdir/fmus/native`` (built when missing)."""
+def native_fmu_dir(workdir: Path, names: tuple[str, ...] = PAPER) -> Path:
+    """The FMI 2.0 native FMUs ``names`` (default: the paper's) in ``workdir/fmus/native``
+    (built when missing)."""
     out = Path(workdir) / "fmus"
-    if not all((out / "native" / f"{n}.fmu").is_file() for n in PAPER):
+    if not all((out / "native" / f"{n}.fmu").is_file() for n in names):
         subprocess.run([sys.executable, str(ROOT / "build_fmus.py"), "--native", "--fmi", "2",
-                        "--only", *PAPER, "--out", str(out)], check=True,
+                        "--only", *names, "--out", str(out)], check=True,
                        capture_output=True, text=True, cwd=ROOT)
     return out / "native"
 
@@ -102,17 +103,22 @@ def _support():
     return _native_support
 
 
-def _c_host(workdir: Path, t_end: float, h: float) -> tuple[Path, Any]:
-    """The native paper SSP and a function running the C host once over ``t_end`` on it
-    (its result: ``wall_s``, ``cpu_s`` of the stepping loop; RuntimeError when it fails)."""
+def _c_host(workdir: Path, t_end: float, h: float, ssp: Path | None = None,
+            params: dict[str, Any] | None = None) -> tuple[Path, Any]:
+    """The native paper SSP (or ``ssp`` with ``params``) and a function running the C host
+    once over ``t_end`` on it (its result: ``wall_s``, ``cpu_s`` of the stepping loop;
+    RuntimeError when it fails)."""
     from bench.master_cases import paper_ssp
 
     ns = _support()
     workdir = Path(workdir)
-    ssp = paper_ssp(workdir / "paper_native", "IT2-AFSTC", native_fmu_dir(workdir))
+    tag = "" if ssp is None else "_" + Path(ssp).stem
+    if ssp is None:
+        ssp = paper_ssp(workdir / "paper_native", "IT2-AFSTC", native_fmu_dir(workdir))
     host = ns.compile_host(workdir / "c_host")
-    plan = workdir / "c_loop_plan.txt"
-    ns.write_plan(plan, ssp, steps=int(round(t_end / h)), step=h)
+    plan = workdir / f"c_loop_plan{tag}.txt"
+    ns.write_plan(plan, ssp, steps=int(round(t_end / h)), step=h, params=params,
+                  unzip_root=workdir / f"unzipped{tag}")
 
     def run() -> Any:
         r = ns.run_host([host], plan, timeout=120)
@@ -124,9 +130,11 @@ def _c_host(workdir: Path, t_end: float, h: float) -> tuple[Path, Any]:
 
 
 def bench_c_loop(workdir: Path, t_end: float = 20.0, h: float = 1e-3,
-                 repeats: int = 5) -> dict[str, Any]:
-    """The C host on the native FMUs: stepping loop (host clock) and whole process."""
-    _, run_host = _c_host(workdir, t_end, h)
+                 repeats: int = 5, ssp: Path | None = None,
+                 params: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The C host on the native FMUs (the paper loop, or ``ssp`` with ``params``): stepping
+    loop (host clock) and whole process."""
+    _, run_host = _c_host(workdir, t_end, h, ssp, params)
     loop, cpu, proc = [], [], []
     for _ in range(repeats):
         t0 = time.perf_counter()

@@ -5,18 +5,18 @@ alone with ``python -m bench.tune_cases``.
 
 One short tuning of IT2-AFSTC on the paper's loop through the native FMI 2.0 FMUs (``TRIALS``
 trials of ``DRAWS`` draws, ``STOP`` s at 1 ms, random search, absolute goal: no baseline
-runs), on a LocalCluster of 2 workers, twice: without a sensor (every component native, so
-each run steps in the master's C loop) and with ``[tune.sensor]`` noise on the four measured
-channels (the Sensor is a pythonfmu FMU, so those runs step in the Python loop). Then, in the
-same run, the plain C host (``tests/c_host/loop_host.c``, no Python) on the same native FMUs
-over the same horizon. Figures:
+runs), on a LocalCluster of 2 workers, twice: without a sensor and with ``[tune.sensor]``
+noise on the four measured channels (the native Sensor FMU between the arm and the
+controller); every component is native, so each run steps in the master's C loop. Then, in
+the same run, the plain C host (``tests/c_host/loop_host.c``, no Python) on the same native
+FMUs over the same horizon, on the paper loop and on the noisy tuning's own system. Figures:
 
 * ``evaluations_per_min``: runs (trial x draw) finished per minute of the search
   (``cosim.tune.search.run_search``'s timing: cluster start, FMU shipping and the validation
   excluded);
 * ``per_worker``: that divided by the workers;
 * ``c_host_runs_per_min_per_core``: 60 / (processor time of the C host's stepping loop for
-  one run), the ceiling of one core;
+  one run of the same system: with the Sensor for the noisy tuning), the ceiling of one core;
 * ``fraction_of_c_host``: per_worker / c_host_runs_per_min_per_core.
 """
 
@@ -64,6 +64,10 @@ SENSOR = """
 [tune.sensor]
 noise_std = [2e-4, 2e-4, 1e-3, 1e-3]
 """
+#: The same sensor as values of the tuning system's components (for the C host).
+SENSOR_PARAMS = {"Arm.coriolis_paper": True, "Sensor.noise_q[1]": 2e-4,
+                 "Sensor.noise_q[2]": 2e-4, "Sensor.noise_dq[1]": 1e-3,
+                 "Sensor.noise_dq[2]": 1e-3, "Sensor.seed": 1}
 
 
 def _tune_rate(fmus: Path, out: Path, sensor: bool) -> dict[str, Any]:
@@ -82,24 +86,29 @@ def _tune_rate(fmus: Path, out: Path, sensor: bool) -> dict[str, Any]:
 
 
 def measure(workdir: str | Path) -> list[dict[str, Any]]:
-    """The tuning rates without and with the pythonfmu Sensor, and the C host's, one run."""
-    from bench.native_host_cases import bench_c_loop, native_fmu_dir
+    """The tuning rates without and with the native Sensor, and the C host's, one run."""
+    from bench.native_host_cases import PAPER, bench_c_loop, native_fmu_dir
 
     workdir = Path(workdir)
-    fmus = native_fmu_dir(workdir)
+    fmus = native_fmu_dir(workdir, (*PAPER, "Sensor"))
     plain = _tune_rate(fmus, workdir / "tune_plain", sensor=False)
     noisy = _tune_rate(fmus, workdir / "tune_sensor", sensor=True)
     host = bench_c_loop(workdir, t_end=STOP, repeats=3)
-    ceiling = 60.0 / host["loop_cpu_s"]
+    # the C host on the noisy tuning's own system (its SSP, the sensor's noise and a seed)
+    ssp = workdir / "tune_sensor" / "run" / "system"  # an SSP folder
+    host_noisy = bench_c_loop(workdir, t_end=STOP, repeats=3, ssp=ssp, params=SENSOR_PARAMS)
     rows = []
-    for label, r in (("native FMUs (C loop)", plain),
-                     ("native FMUs + pythonfmu Sensor (Python loop)", noisy)):
+    for label, r, h in (("native FMUs (C loop)", plain, host),
+                        ("native FMUs + native Sensor (C loop)", noisy, host_noisy)):
+        ceiling = 60.0 / h["loop_cpu_s"]
         rows.append({"name": f"cosim tune, {TRIALS} trials x {DRAWS} draws x {STOP:g} s, "
                              f"{WORKERS} workers, {label}", **r,
                      "c_host_runs_per_min_per_core": round(ceiling, 1),
                      "fraction_of_c_host": round(r["per_worker"] / ceiling, 3)})
     rows.append({"name": f"C host, the same {STOP:g} s run (stepping loop, processor time)",
                  **host})
+    rows.append({"name": f"C host, the same {STOP:g} s run with the noisy Sensor (stepping "
+                         "loop, processor time)", **host_noisy})
     return rows
 
 

@@ -118,6 +118,10 @@ NATIVE_FMUS: dict[str, tuple[str, ...]] = {
     "TwoLinkArm": ("fmu_plant/c/arm.h", "fmu_plant/c/arm.c", "fmu_plant/c/arm_model.c"),
     "Reference": ("fmu_plant/c/reference.h", "fmu_plant/c/reference.c",
                   "fmu_plant/c/reference_model.c"),
+    "Sensor": ("fmu_plant/c/sensor_noise.h", "fmu_plant/c/sensor_ziggurat.h",
+               "fmu_plant/c/sensor.h",
+               "fmu_plant/c/sensor_noise.c", "fmu_plant/c/sensor_ziggurat.c",
+               "fmu_plant/c/sensor.c", "fmu_plant/c/sensor_model.c"),
     "IT2AFSTC": (),  # the controllers: every C file of fmu_controller/c (see _model_files)
     "FSTC": (),
     "FSMC": (),

@@ -141,7 +141,8 @@ class Sensor:
     def measure(self, x: Sequence[float]) -> list[float]:
         """The measurement read at this period from the true state ``x`` (4 floats).
 
-        Raises ValueError if ``x`` does not have 4 values.
+        Raises ValueError if ``x`` does not have 4 values, or if a quantisation overflows
+        (a value over a quantum that is not finite).
         """
         if len(x) != 4:
             raise ValueError(f"x: expected 4 values {SENSOR_CHANNELS}, got {len(x)}")
@@ -154,7 +155,11 @@ class Sensor:
                 v += std * float(self._rngs[c].standard_normal())
             q = p.quantum[c]
             if q > 0:
-                v = q * round(v / q)
+                r = v / q
+                if not math.isfinite(r):
+                    raise ValueError(f"quantisation of {SENSOR_CHANNELS[c]} overflows: {v!r} / "
+                                     f"quantum {q!r} is not finite")
+                v = q * round(r)
             y.append(v)
         self.samples += 1
         if p.delay == 0:

@@ -882,7 +882,74 @@ def sc_sensor_alone(fmu_dir: str) -> None:
            messages=msgs[-3:])
 
 
-SCENARIOS.update(sensor_loop=sc_sensor_loop, sensor_alone=sc_sensor_alone)
+#: The Sensor cases both kinds run (tests/test_sensor_kinds.py): name -> (parameters, steps).
+SENSOR_CASES = {
+    "noise on every channel": ({"noise_q[1]": 2e-4, "noise_q[2]": 2e-4, "noise_dq[1]": 1e-3,
+                                "noise_dq[2]": 1e-3, "seed": 0}, 3000),
+    "noise, quantisation, delay": ({"noise_q[1]": 0.01, "noise_dq[2]": 0.5,
+                                    "quantum_q[1]": 0.004, "quantum_dq[1]": 0.25,
+                                    "quantum_dq[2]": 0.1, "delay": 3, "seed": 12345}, 1500),
+    "quantisation ties and signs": ({"quantum_q[1]": 0.5, "quantum_q[2]": 0.25,
+                                     "quantum_dq[1]": 1.0, "quantum_dq[2]": 0.125}, 400),
+    "velocity noise, largest FMI seed": ({"noise_dq[1]": 0.3, "noise_dq[2]": 3.0,
+                                          "seed": 2**31 - 1}, 3000),
+    "long delay": ({"noise_q[2]": 1e-3, "delay": 250, "seed": 7}, 800),
+}
+
+
+def sensor_inputs(k: int) -> list[float]:
+    """The true state fed to the Sensor at sample k: smooth, crossing zero, with exact ties
+    of the quantisation steps above (multiples of 1/8 at every eighth sample)."""
+    t = k * H
+    if k % 8 == 0:
+        return [(k % 28 - 14) / 8, (k % 16 - 8) / 16, -(k % 44) / 8, (k % 12 - 6) / 16]
+    return [1.2 * math.cos(3 * t), -0.4 * math.sin(2 * t), 5.0 * math.sin(7 * t),
+            -2.0 * math.cos(t)]
+
+
+def sc_sensor_kinds(fmu_dir: str) -> None:
+    """Every SENSOR_CASES case on the Sensor of fmu_dir: the measurements of every sample (as
+    float.hex), a rollback through get/setFMUstate and a copy through serialized state in a
+    second instance, each compared with its own continuation."""
+    out = {}
+    for name, (params, n) in SENSOR_CASES.items():
+        h = Host(fmu_dir, "Sensor", "S", logging=False)
+        h.init({**params, **dict(zip(ARM_X, sensor_inputs(0)))})
+        rows = [h.get_reals(MEAS)]
+        half = n // 2
+        for k in range(1, n):
+            if k == half:
+                state = h.fmu.getFMUstate()
+                blob = h.fmu.serializeFMUstate(state)
+            h.set_reals(ARM_X, sensor_inputs(k))
+            assert h.step((k - 1) * H) == 0, (name, k, h.messages[-3:])
+            rows.append(h.get_reals(MEAS))
+        # back to sample half - 1 and on again: the same measurements
+        h.fmu.setFMUstate(state)
+        again = []
+        for k in range(half, min(n, half + 60)):
+            h.set_reals(ARM_X, sensor_inputs(k))
+            assert h.step((k - 1) * H) == 0
+            again.append(h.get_reals(MEAS))
+        h.fmu.freeFMUstate(state)
+        h.free()
+        g = Host(fmu_dir, "Sensor", "S2", logging=False)
+        g.init(params)
+        g.fmu.setFMUstate(g.fmu.deSerializeFMUstate(blob))
+        copied = []
+        for k in range(half, min(n, half + 60)):
+            g.set_reals(ARM_X, sensor_inputs(k))
+            assert g.step((k - 1) * H) == 0
+            copied.append(g.get_reals(MEAS))
+        g.free()
+        out[name] = {"rows": [[v.hex() for v in r] for r in rows],
+                     "rollback_same": again == rows[half:half + 60],
+                     "copy_same": copied == rows[half:half + 60]}
+    result(cases=out)
+
+
+SCENARIOS.update(sensor_loop=sc_sensor_loop, sensor_alone=sc_sensor_alone,
+                 sensor_kinds=sc_sensor_kinds)
 
 
 if __name__ == "__main__":

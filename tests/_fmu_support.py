@@ -37,14 +37,15 @@ def built_fmus() -> Path:
 
 
 def run_scenario(name: str, *args: str, timeout: float = 300.0,
-                 python: str | None = None, script: Path = SCENARIOS) -> dict:
-    """Run a scenario of ``_fmu_scenarios.py`` (or of ``script``) in a subprocess; return its
-    JSON result.
+                 python: str | None = None, script: Path = SCENARIOS,
+                 fmu_dir: Path | None = None) -> dict:
+    """Run a scenario of ``_fmu_scenarios.py`` (or of ``script``) in a subprocess on the FMUs
+    of ``fmu_dir`` (default: the pythonfmu ones, :func:`built_fmus`); return its JSON result.
 
     The result carries ``returncode`` and ``stderr`` besides the scenario's own keys.
     """
     proc = subprocess.run(
-        [python or sys.executable, str(script), name, str(built_fmus()), *args],
+        [python or sys.executable, str(script), name, str(fmu_dir or built_fmus()), *args],
         capture_output=True, text=True, timeout=timeout, cwd=str(ROOT),
     )
     lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")]

@@ -79,8 +79,13 @@ class Unit:
         self.s.exitInitializationMode()
 
     def set(self, **values: float) -> None:
+        types = {v.name: v.type for v in self.md.modelVariables}
         for name, v in values.items():
-            self.set_real([name], [v])
+            if types[name] in ("Integer", "Int32"):
+                (self.s.setInteger if self.version == 2 else self.s.setInt32)(
+                    [self.vr[name]], [int(v)])
+            else:
+                self.set_real([name], [v])
 
     def set_real(self, names, values):
         vrs = [self.vr[n] if isinstance(n, str) else n for n in names]
@@ -136,6 +141,14 @@ def fails(fn, *args, status: int = 3, **kwargs) -> None:
 
 def is_arm(u: Unit) -> bool:
     return "u[1]" in u.vr and "q0[1]" in u.vr
+
+
+#: A Sensor with noise and a delay line, for the forged states.
+SENSOR_FORGE_PARAMS = {"noise_q[1]": 1e-3, "noise_dq[2]": 1e-2, "delay": 3, "seed": 5}
+
+
+def is_sensor(u: Unit) -> bool:
+    return "noise_q[1]" in u.vr
 
 
 def _real(v) -> bool:
@@ -514,6 +527,8 @@ def case_bad_parameter(fmu: str) -> None:
     else:
         u.s.enterInitializationMode(startTime=0.0)
     name, value, words = (("m1", -1.0, "m1 must be > 0") if is_arm(u)
+                          else ("noise_q[1]", -1.0, "noise_std: expected 4 finite numbers >= 0")
+                          if is_sensor(u)
                           else ("omega[1]", float("inf"), "omega[1] = inf is not finite"))
     u.set(**{name: value})
     if u.version == 2:
@@ -733,14 +748,15 @@ def forge(data: bytes, offset: int, value: bytes) -> bytes:
     return bytes(b)
 
 
-def forge_every_slot(data: bytes, start: int, value: bytes) -> list[tuple[int, bytes]]:
-    """(offset, forged blob) for every ``len(value)``-byte slot from ``start`` to the end,
-    each with its checksum recomputed: one FNV-1a pass over the blob for all slots at once
-    (numpy, one lane per slot; uint64 arithmetic wraps as FNV's does)."""
+def forge_every_slot(data: bytes, start: int, value: bytes,
+                     stop: int | None = None) -> list[tuple[int, bytes]]:
+    """(offset, forged blob) for every ``len(value)``-byte slot from ``start`` to ``stop``
+    (default: the end), each with its checksum recomputed: one FNV-1a pass over the blob for
+    all slots at once (numpy, one lane per slot; uint64 arithmetic wraps as FNV's does)."""
     import struct
 
     width = len(value)
-    offsets = list(range(start, len(data) - width + 1, width))
+    offsets = list(range(start, (len(data) if stop is None else stop) - width + 1, width))
     if not offsets:
         return []
     h = np.full(len(offsets), _fnv1a(data[48:start]), dtype=np.uint64)
@@ -791,11 +807,12 @@ def case_forged_states(fmu: str) -> None:
     import struct
 
     u = Unit(fmu, "a")
-    u.init()
+    u.init(**(SENSOR_FORGE_PARAMS if is_sensor(u) else {}))
     drive(u, 0, 20)
     st = u.get_state()
     data = u.serialize(st)
     model = _model_offset(data)
+    slots = [(model, None)]
     nan, inf = struct.pack("<d", float("nan")), struct.pack("<d", float("inf"))
     forged = []
     outs = [v.name for v in u.md.modelVariables if _real(v) and v.causality == "output"]
@@ -813,6 +830,23 @@ def case_forged_states(fmu: str) -> None:
                    ("lambda[1] (built) = 1e300", forge(data, model, struct.pack("<d", 1e300))),
                    ("parameter lambda[1] = nan",
                     forge(data, _real_offset(u, "lambda[1]"), nan))]
+    elif is_sensor(u):
+        # sensor_model.c SensorData: settings (noise_std, quantum, delay, seed) at 0, the four
+        # generators (state_hi, state_lo, inc_hi, inc_lo) at 80, samples 208, head 216, the
+        # delay line (10000 x 4 doubles) at 224, the published measurement in the last 32
+        line, end = model + 224, len(data) - 32
+        forged += [("noise_std[1] (built) = -1", forge(data, model, struct.pack("<d", -1.0))),
+                   ("parameter noise_q[1] = -1",
+                    forge(data, _real_offset(u, "noise_q[1]"), struct.pack("<d", -1.0))),
+                   ("generator increment of q[1]", forge(data, model + 96, b"\x01" * 8)),
+                   ("delay-line head = delay", forge(data, model + 216, struct.pack("<q", 3))),
+                   ("delay line q[1] = nan", forge(data, line, nan)),
+                   ("unused delay line = 1", forge(data, line + 3 * 32,
+                                                   struct.pack("<d", 1.0))),
+                   ("measurement q[1] = 2", forge(data, end, struct.pack("<d", 2.0)))]
+        # every slot before and in the used line (delay 3), and the measurement; the unused
+        # line is one zero check (its first slot is forged above)
+        slots = [(model, line + 4 * 32), (end, None)]
     else:
         forged += [("parameter amplitude[1] = inf",
                     forge(data, _real_offset(u, "amplitude[1]"), inf))]
@@ -823,7 +857,8 @@ def case_forged_states(fmu: str) -> None:
                    for _, m in u.messages[n:]), (what, u.messages[n:])
     # every slot of the model block: refused, or accepted and harmless
     accepted = 0
-    for off, blob in forge_every_slot(data, model, nan):
+    every = [b for start, stop in slots for b in forge_every_slot(data, start, nan, stop)]
+    for off, blob in every:
         try:
             st2 = u.deserialize(blob)
         except FMICallException:

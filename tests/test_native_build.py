@@ -29,8 +29,9 @@ pytestmark = pytest.mark.fmu
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = Path(__file__).resolve().parent / "_native_glue_cases.py"
-NAMES = ("IT2AFSTC", "FSTC", "FSMC", "TwoLinkArm", "Reference")
-PLANTS = ("TwoLinkArm", "Reference")
+NAMES = ("IT2AFSTC", "FSTC", "FSMC", "TwoLinkArm", "Reference", "Sensor")
+PLANTS = ("TwoLinkArm", "Reference")  # per-step equivalence with numpy here; the Sensor's:
+#                                        tests/test_sensor_kinds.py
 SUBDIR = {2: "native", 3: "native-fmi3"}
 PLATFORMS = {2: ("linux64", "win64"), 3: ("x86_64-linux", "x86_64-windows")}
 
@@ -265,7 +266,7 @@ def test_binaries_link_and_export(native: Path, tmp_path: Path, name: str, versi
 
 
 @pytest.mark.parametrize("version", (2, 3))
-@pytest.mark.parametrize("name", ("IT2AFSTC", "TwoLinkArm", "Reference"))
+@pytest.mark.parametrize("name", ("IT2AFSTC", "TwoLinkArm", "Reference", "Sensor"))
 def test_sources_alone_compile_into_a_working_binary(native: Path, tmp_path: Path, name: str,
                                                      version: int) -> None:
     """The unzipped sources/ and fmpy's standard headers, compiled with the source list of the
@@ -309,7 +310,7 @@ _GLUE_CASES = ("bad_vr", "null_pointers", "logging", "fixed_parameter", "state",
 
 
 @pytest.mark.parametrize("version", (2, 3))
-@pytest.mark.parametrize("name", ("TwoLinkArm", "Reference", "IT2AFSTC"))
+@pytest.mark.parametrize("name", ("TwoLinkArm", "Reference", "IT2AFSTC", "Sensor"))
 def test_glue_behaviour(native: Path, name: str, version: int) -> None:
     """Bad value references, fixed parameters, FMU state, garbage states, reset, call order,
     independent instances (one child process runs the cases in turn)."""
@@ -322,13 +323,13 @@ def test_glue_state_other_controllers(native: Path, name: str) -> None:
 
 
 @pytest.mark.parametrize("version", (2, 3))
-@pytest.mark.parametrize("name", ("TwoLinkArm", "IT2AFSTC"))
+@pytest.mark.parametrize("name", ("TwoLinkArm", "IT2AFSTC", "Sensor"))
 def test_nan_input_discards_and_latches(native: Path, name: str, version: int) -> None:
     run_case("nan_input", fmu(native, name, version))
 
 
 @pytest.mark.parametrize("version", (2, 3))
-@pytest.mark.parametrize("name", PLANTS)
+@pytest.mark.parametrize("name", (*PLANTS, "Sensor"))
 def test_bad_parameter_fails_initialization(native: Path, name: str, version: int) -> None:
     run_case("bad_parameter", fmu(native, name, version))
 

@@ -16,7 +16,7 @@ RUNS = 1000
 
 
 @pytest.mark.parametrize("version", [2, 3])
-@pytest.mark.parametrize("name", ["IT2AFSTC", "TwoLinkArm", "Reference"])
+@pytest.mark.parametrize("name", ["IT2AFSTC", "TwoLinkArm", "Reference", "Sensor"])
 def test_fuzz_harness_fixed_runs(name: str, version: int, tmp_path: Path) -> None:
     fmu = native_fmus() / ("native" if version == 2 else "native-fmi3") / f"{name}.fmu"
     exe = compile_harness(fmu, tmp_path)

@@ -58,7 +58,7 @@ def test_time_jump_is_healthy_or_refused(kind: str, version: int) -> None:
 
 
 @pytest.mark.parametrize("version", (*VERSIONS, "py"))
-@pytest.mark.parametrize("name", ["IT2AFSTC", "TwoLinkArm", "Reference"])
+@pytest.mark.parametrize("name", ["IT2AFSTC", "TwoLinkArm", "Reference", "Sensor"])
 def test_time_overflow_refused(name: str, version: int) -> None:
     """doStep(DBL_MAX, DBL_MAX): lastSuccessfulTime never becomes inf."""
     run_case("time_overflow", fmu(name, version))
@@ -70,7 +70,7 @@ def test_arm_steps_are_bounded(version: int) -> None:
 
 
 @pytest.mark.parametrize("version", VERSIONS)
-@pytest.mark.parametrize("name", ["IT2AFSTC", "FSMC", "TwoLinkArm", "Reference"])
+@pytest.mark.parametrize("name", ["IT2AFSTC", "FSMC", "TwoLinkArm", "Reference", "Sensor"])
 def test_forged_states_refused(name: str, version: int) -> None:
     run_case("forged_states", fmu(name, version))
 

@@ -228,6 +228,33 @@ def wine(work):
         subprocess.run([server, "-k"], env=env, capture_output=True, timeout=60)
 
 
+def test_win64_sensor_noise_is_numpys_but_for_rare_tail_ulps(wine, work):
+    """The Sensor's noise compiled for win64 (mingw-w64) and run under wine: numpy's normals
+    bit for bit except tail samples (|x| > r, about 1 in 4000), whose log1p is the platform's:
+    measured 4 of 4,000,000 differing, each by one unit in the last place (the stream stays
+    aligned: the next samples equal numpy's)."""
+    exe, env, _ = wine
+    src = ROOT / "fmu_plant" / "c"
+    dump = work / "sensor_noise_dump.exe"
+    subprocess.run(["x86_64-w64-mingw32-gcc", "-std=c99", "-O2", "-ffp-contract=off", "-Wall",
+                    "-Wextra", "-pedantic", "-Werror", f"-I{src}",
+                    str(HERE / "c_host" / "sensor_noise_dump.c"), str(src / "sensor_noise.c"),
+                    str(src / "sensor_ziggurat.c"), "-o", str(dump)], check=True,
+                   capture_output=True, text=True, timeout=120)
+    n, out = 4_000_000, work / "noise_win64.bin"
+    proc = subprocess.run([exe, str(dump), "3", "1", str(n), str(out)], env=env,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    got = np.fromfile(out, dtype=np.float64)
+    want = np.random.Generator(np.random.PCG64(np.random.SeedSequence([3, 1]))) \
+        .standard_normal(n)
+    assert len(got) == n
+    differ = np.nonzero(got.view(np.uint64) != want.view(np.uint64))[0]
+    assert len(differ) <= 40, len(differ)  # 1e-5; measured 4
+    assert np.all(np.abs(want[differ]) > 3.6541528853610088), want[differ]  # tail samples
+    assert np.all(np.abs(got[differ].view(np.int64) - want[differ].view(np.int64)) == 1)
+
+
 def test_win64_host_equals_linux_host_on_the_test_fmu(wine, linux_host, dahlquist_ssp, work):
     exe, env, host = wine
     d = work / "dq_win"

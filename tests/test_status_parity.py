@@ -30,6 +30,7 @@ H = 1e-3
 FMUS = {
     "TwoLinkArm": ("u[1]", ("m1", -1.0), "m1"),
     "IT2AFSTC": ("q[1]", ("lambda[1]", 0.0), "lambda[1]"),
+    "Sensor": ("dq[2]", ("noise_q[1]", -1.0), "noise_std"),
 }
 
 

@@ -484,8 +484,14 @@ ControllerStatus controller_step(Controller *c, double t, const double x_in[CTL_
             const int row = BANK_SYS_ROW0[sys] + r;
             const int off = BANK_SYS_THETA0[sys] + r * mr;
             const double g = c->neg_gamma[row] * factor[row];
-            for (j = 0; j < mr; ++j)
-                c->rate_next[off + j] = g * c->xi[off + j];
+            const double *restrict xi = c->xi + off;
+            double *restrict rate = c->rate_next + off;
+            for (j = 0; j + 2 <= mr; j += 2) { /* in pairs: the -O2 vectoriser takes them */
+                rate[j] = g * xi[j];
+                rate[j + 1] = g * xi[j + 1];
+            }
+            if (j < mr)
+                rate[j] = g * xi[j];
         }
     }
     /* the sigma-modification (leakage): theta' -= leakage (theta - theta0), every system */

@@ -7,8 +7,9 @@
 
 /* numpy's DOUBLE_pairwise_sum (numpy/_core/src/umath/loops_utils.h.src), the order numpy's
  * add.reduce uses: sequential below 8 terms, 8 interleaved accumulators up to 128 terms,
- * recursive halves (multiples of 8) above. */
-double tr_pairwise_sum(const double *a, int n)
+ * recursive halves (multiples of 8) above. pairwise_block: the first two cases (n <= 128),
+ * inlined into the KM passes (their rows are that short). */
+static inline double pairwise_block(const double *a, int n)
 {
     if (n < 8) {
         double res = 0.0;
@@ -17,7 +18,7 @@ double tr_pairwise_sum(const double *a, int n)
             res += a[i];
         return res;
     }
-    if (n <= 128) {
+    {
         /* the 8 accumulators r[0..7] as scalars (kept in registers) */
         double r0 = a[0], r1 = a[1], r2 = a[2], r3 = a[3];
         double r4 = a[4], r5 = a[5], r6 = a[6], r7 = a[7], res;
@@ -37,6 +38,12 @@ double tr_pairwise_sum(const double *a, int n)
             res += a[i];
         return res;
     }
+}
+
+double tr_pairwise_sum(const double *a, int n)
+{
+    if (n <= 128)
+        return pairwise_block(a, n);
     {
         int n2 = n / 2;
         n2 -= n2 % 8;
@@ -48,6 +55,12 @@ double tr_pairwise_sum(const double *a, int n)
 double tr_reduceat_sum(const double *a, int n)
 {
     return a[0] + tr_pairwise_sum(a + 1, n - 1);
+}
+
+/* tr_reduceat_sum for the KM passes, the rows of up to 129 rules inline. */
+static inline double km_sum(const double *a, int n)
+{
+    return a[0] + (n - 1 <= 128 ? pairwise_block(a + 1, n - 1) : tr_pairwise_sum(a + 1, n - 1));
 }
 
 /* One end of FuzzyBank._km: iterate ww = where(mask, below, above), y = sum(theta ww) / sum(ww),
@@ -65,8 +78,8 @@ static double km_end(const double *below, const double *above, const double *the
             ww[j] = mk[j] ? below[j] : above[j];
             tw[j] = theta[j] * ww[j];
         }
-        den = tr_reduceat_sum(ww, m);
-        y = tr_reduceat_sum(tw, m) / den;
+        den = km_sum(ww, m);
+        y = km_sum(tw, m) / den;
         thr = y + tol;
         for (j = 0; j < m; ++j) {
             const unsigned char nm = (unsigned char)(theta[j] <= thr);
@@ -96,41 +109,87 @@ static double abs_max(const double *theta, int m)
 /* The first KM pass of both ends at once from the switch flags `mask` (plane 0 left, plane 1
  * right: km_end's first iteration for each): the selected firings ww (left in ww[0..m),
  * right in ww[m..2m)), their sums den[2] and the end values y[2]. Returns the row's max
- * |theta| (a warm start needs the tie tolerance only after this pass). */
+ * |theta| (a warm start needs the tie tolerance only after this pass). bounds[4]: per plane
+ * the largest theta of a set flag and the smallest of a clear one (-inf, +inf for none), so
+ * that the switch test theta <= thr keeps every flag exactly when bounds say so
+ * (km_flags_hold). */
 static double km_first_pass(const double *w_lower, const double *w_upper,
                             const double *theta, int m, const unsigned char *mask, double *ww,
-                            double *tw, double den[2], double y[2])
+                            double *tw, double den[2], double y[2], double bounds[4])
 {
-    double a_max = 0.0;
+    double a_max = 0.0, in_l = -HUGE_VAL, out_l = HUGE_VAL, in_r = -HUGE_VAL, out_r = HUGE_VAL;
     int j;
     for (j = 0; j < m; ++j) {
         const double t = theta[j], lo = w_lower[j], up = w_upper[j];
-        const double wl = mask[j] ? up : lo, wr = mask[m + j] ? lo : up;
         const double a = fabs(t);
+        double wl, wr;
         a_max = a > a_max ? a : a_max;
+        if (mask[j]) {
+            wl = up;
+            in_l = t > in_l ? t : in_l;
+        } else {
+            wl = lo;
+            out_l = t < out_l ? t : out_l;
+        }
+        if (mask[m + j]) {
+            wr = lo;
+            in_r = t > in_r ? t : in_r;
+        } else {
+            wr = up;
+            out_r = t < out_r ? t : out_r;
+        }
         ww[j] = wl;
         ww[m + j] = wr;
         tw[j] = t * wl;
         tw[m + j] = t * wr;
     }
-    den[0] = tr_reduceat_sum(ww, m);
-    den[1] = tr_reduceat_sum(ww + m, m);
-    y[0] = tr_reduceat_sum(tw, m) / den[0];
-    y[1] = tr_reduceat_sum(tw + m, m) / den[1];
+    den[0] = km_sum(ww, m);
+    den[1] = km_sum(ww + m, m);
+    y[0] = km_sum(tw, m) / den[0];
+    y[1] = km_sum(tw + m, m) / den[1];
+    bounds[0] = in_l;
+    bounds[1] = out_l;
+    bounds[2] = in_r;
+    bounds[3] = out_r;
     return a_max;
+}
+
+/* Whether the switch test theta[j] <= thr gives every flag of a plane its present value: every
+ * set flag's theta at most thr, every clear one's above it (bounds from km_first_pass; exact,
+ * comparisons do not round). A NaN thr (a NaN theta makes y NaN) answers no, as does
+ * thr = +inf without a clear flag: the caller then makes the test rule by rule. */
+static int km_flags_hold(const double bounds[2], double thr)
+{
+    return bounds[0] <= thr && bounds[1] > thr;
+}
+
+/* xi = (xi_l + xi_r) / 2 of one row from the converged firings ww_l, ww_r: xi_l = ww_l / den_l
+ * taken as ww_l * (1 / den_l) (at most an ulp from numpy's quotient; one division per row
+ * instead of one per rule), 0.5 (a + b) as 0.5 a + 0.5 b (exact), so xi = ww_l half_l +
+ * ww_r half_r. Two rules at a time, which the compiler's -O2 vectoriser takes. */
+static void km_basis(const double *restrict ww_l, const double *restrict ww_r, double half_l,
+                     double half_r, int m, double *restrict xi)
+{
+    int j;
+    for (j = 0; j + 2 <= m; j += 2) {
+        xi[j] = ww_l[j] * half_l + ww_r[j] * half_r;
+        xi[j + 1] = ww_l[j + 1] * half_l + ww_r[j + 1] * half_r;
+    }
+    if (j < m)
+        xi[j] = ww_l[j] * half_l + ww_r[j] * half_r;
 }
 
 /* FuzzyBank._km, one row (eqs 3, 4: y_l = theta . xi_l, y_r = theta . xi_r; eq. 6:
  * xi = (xi_l + xi_r) / 2). The passes of each end are independent of the other rows and
  * ends, so the per-row loop gives numpy's global loop's values exactly. Both ends make their
- * first pass together (km_first_pass); the switch test of that pass also forms xi, which is
- * final when neither end's flags changed (the warm start's usual case); an end whose flags
- * changed goes on in km_end. */
+ * first pass together (km_first_pass); when its bounds show that the switch test keeps every
+ * flag (the warm start's usual case) the test is known, else it is made rule by rule; an
+ * end whose flags changed goes on in km_end. xi is formed once, from the final passes. */
 int tr_km_row(const double *w_lower, const double *w_upper, const double *theta, int m,
               unsigned char *mask, int warm, int max_iter, double *y, double *xi,
               double *work)
 {
-    double amax, tol, thr_l, thr_r, den[2], ye[2], half_l, half_r;
+    double amax, tol, thr_l, thr_r, den[2], ye[2], bounds[4];
     double *ww = work, *tw = work + 2 * m;
     int j, changed_l = 0, changed_r = 0;
     if (!warm) {
@@ -141,42 +200,35 @@ int tr_km_row(const double *w_lower, const double *w_upper, const double *theta,
             ww[j] = w_lower[j] + w_upper[j];
             tw[j] = theta[j] * ww[j];
         }
-        y0 = tr_reduceat_sum(tw, m) / tr_reduceat_sum(ww, m);
+        y0 = km_sum(tw, m) / km_sum(ww, m);
         thr = y0 + tol;
         for (j = 0; j < m; ++j)
             mask[j] = mask[m + j] = (unsigned char)(theta[j] <= thr);
-        (void)km_first_pass(w_lower, w_upper, theta, m, mask, ww, tw, den, ye);
+        (void)km_first_pass(w_lower, w_upper, theta, m, mask, ww, tw, den, ye, bounds);
     } else {
-        amax = km_first_pass(w_lower, w_upper, theta, m, mask, ww, tw, den, ye);
+        amax = km_first_pass(w_lower, w_upper, theta, m, mask, ww, tw, den, ye, bounds);
         tol = (TR_TIE_ULPS * DBL_EPSILON) * amax;
     }
-    /* the switch test of the first pass; xi_l = ww / den is taken as ww * (1 / den) (at most
-     * an ulp from numpy's quotient; one division per row instead of one per rule), and
-     * 0.5 (a + b) as 0.5 a + 0.5 b (exact) */
+    /* the switch test of the first pass */
     thr_l = ye[0] + tol;
     thr_r = ye[1] + tol;
-    half_l = 0.5 * (1.0 / den[0]);
-    half_r = 0.5 * (1.0 / den[1]);
-    for (j = 0; j < m; ++j) {
-        const unsigned char nl = (unsigned char)(theta[j] <= thr_l);
-        const unsigned char nr = (unsigned char)(theta[j] <= thr_r);
-        changed_l |= nl != mask[j];
-        changed_r |= nr != mask[m + j];
-        mask[j] = nl;
-        mask[m + j] = nr;
-        xi[j] = ww[j] * half_l + ww[m + j] * half_r;
+    if (!(km_flags_hold(bounds, thr_l) && km_flags_hold(bounds + 2, thr_r))) {
+        for (j = 0; j < m; ++j) {
+            const unsigned char nl = (unsigned char)(theta[j] <= thr_l);
+            const unsigned char nr = (unsigned char)(theta[j] <= thr_r);
+            changed_l |= nl != mask[j];
+            changed_r |= nr != mask[m + j];
+            mask[j] = nl;
+            mask[m + j] = nr;
+        }
     }
-    if (changed_l || changed_r) { /* the ends that moved go on from their new flags */
-        if (changed_l && max_iter > 1)
-            ye[0] = km_end(w_upper, w_lower, theta, m, tol, mask, max_iter - 1, ww, tw, &den[0]);
-        if (changed_r && max_iter > 1)
-            ye[1] = km_end(w_lower, w_upper, theta, m, tol, mask + m, max_iter - 1, ww + m,
-                           tw + m, &den[1]);
-        half_l = 0.5 * (1.0 / den[0]);
-        half_r = 0.5 * (1.0 / den[1]);
-        for (j = 0; j < m; ++j)
-            xi[j] = ww[j] * half_l + ww[m + j] * half_r;
-    }
+    /* the ends that moved go on from their new flags */
+    if (changed_l && max_iter > 1)
+        ye[0] = km_end(w_upper, w_lower, theta, m, tol, mask, max_iter - 1, ww, tw, &den[0]);
+    if (changed_r && max_iter > 1)
+        ye[1] = km_end(w_lower, w_upper, theta, m, tol, mask + m, max_iter - 1, ww + m, tw + m,
+                       &den[1]);
+    km_basis(ww, ww + m, 0.5 * (1.0 / den[0]), 0.5 * (1.0 / den[1]), m, xi);
     *y = 0.5 * (ye[0] + ye[1]);
     return (den[0] == 0.0 || den[1] == 0.0) ? -1 : 0;
 }

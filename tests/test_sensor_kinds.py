@@ -1,0 +1,68 @@
+"""Both kinds of the Sensor FMU measure the same: one table of cases (``SENSOR_CASES`` of
+``_fmu_scenarios.py``: noise on every channel, quantisation with exact ties and signs, delays,
+the largest FMI seed) run under fmpy against the pythonfmu Sensor and the native (C) Sensor,
+every measurement compared bit for bit with each other and with the numpy
+:class:`fmu_plant.sensor.Sensor` in this process; FMU states (rollback, serialized copy)
+continue the same."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from _fmu_scenarios import ARM_X, SENSOR_CASES, sensor_inputs
+from _fmu_support import built_fmus, run_scenario
+from _native_support import native_fmus
+
+from fmu_plant.sensor import Sensor, SensorParams
+
+pytestmark = pytest.mark.fmu
+
+NOISE = ("noise_q[1]", "noise_q[2]", "noise_dq[1]", "noise_dq[2]")
+QUANTUM = ("quantum_q[1]", "quantum_q[2]", "quantum_dq[1]", "quantum_dq[2]")
+
+
+def _inprocess(params: dict, n: int) -> list[list[str]]:
+    sensor = Sensor(SensorParams(noise_std=tuple(params.get(k, 0.0) for k in NOISE),
+                                 quantum=tuple(params.get(k, 0.0) for k in QUANTUM),
+                                 delay=params.get("delay", 0), seed=params.get("seed", 0)))
+    return [[v.hex() for v in sensor.measure(sensor_inputs(k))] for k in range(n)]
+
+
+@pytest.fixture(scope="module")
+def kinds() -> dict[str, dict]:
+    return {"pythonfmu": run_scenario("sensor_kinds", fmu_dir=built_fmus())["cases"],
+            "native": run_scenario("sensor_kinds", fmu_dir=native_fmus() / "native")["cases"]}
+
+
+@pytest.mark.parametrize("case", list(SENSOR_CASES))
+def test_both_kinds_measure_what_numpy_measures(kinds, case):
+    params, n = SENSOR_CASES[case]
+    expected = _inprocess(params, n)
+    for kind, cases in kinds.items():
+        got = cases[case]
+        assert got["rows"] == expected, (kind, case, next(
+            (k, g, e) for k, (g, e) in enumerate(zip(got["rows"], expected)) if g != e))
+        assert got["rollback_same"] and got["copy_same"], (kind, case)
+
+
+def test_the_table_exercises_what_it_claims():
+    """The cases hold exact ties of the quantisation (rounded half to even), inputs that
+    quantise to -0 (measured +0, as Python's round gives), a delay and noise everywhere."""
+    params, n = SENSOR_CASES["quantisation ties and signs"]
+    steps = [params[k] for k in QUANTUM]
+    rows = [[float.fromhex(v) for v in r] for r in _inprocess(params, n)]
+    ties = [(c, k) for k in range(n) for c in range(4)
+            if (sensor_inputs(k)[c] / steps[c]) % 1.0 == 0.5]
+    assert {c for c, _ in ties} >= {0, 2}, ties
+    assert all(rows[k][c] == steps[c] * round(sensor_inputs(k)[c] / steps[c]) for c, k in ties)
+    assert any(rows[k][c] != sensor_inputs(k)[c] + steps[c] / 2 for c, k in ties)  # to even
+    minus = [(c, k) for k in range(n) for c in range(4)
+             if -steps[c] / 2 < sensor_inputs(k)[c] < 0.0]
+    assert minus and all(math.copysign(1.0, rows[k][c]) > 0 and rows[k][c] == 0.0
+                         for c, k in minus)
+    long = _inprocess(*SENSOR_CASES["long delay"])
+    assert long[:251] == [long[0]] * 251 and long[251] != long[0]
+    noisy = _inprocess(*SENSOR_CASES["noise on every channel"])
+    assert all(float.fromhex(noisy[k][c]) != sensor_inputs(k)[c] for k in range(50)
+               for c in range(len(ARM_X)))
