@@ -66,3 +66,23 @@ def test_the_table_exercises_what_it_claims():
     noisy = _inprocess(*SENSOR_CASES["noise on every channel"])
     assert all(float.fromhex(noisy[k][c]) != sensor_inputs(k)[c] for k in range(50)
                for c in range(len(ARM_X)))
+
+
+def test_the_fmi3_sensor_measures_the_same():
+    """The native FMI 3.0 Sensor (its own glue, the same model file) under fmpy's
+    simulate_fmu, the true state held: numpy's measurements, bit for bit."""
+    from fmpy import simulate_fmu
+
+    params, _ = SENSOR_CASES["noise, quantisation, delay"]
+    x = sensor_inputs(5)
+    res = simulate_fmu(str(native_fmus() / "native-fmi3" / "Sensor.fmu"),
+                       start_values={**params, **dict(zip(ARM_X, x))}, stop_time=0.2,
+                       step_size=1e-3, output_interval=1e-3,
+                       output=["q_meas[1]", "q_meas[2]", "dq_meas[1]", "dq_meas[2]"])
+    sensor = Sensor(SensorParams(noise_std=tuple(params.get(k, 0.0) for k in NOISE),
+                                 quantum=tuple(params.get(k, 0.0) for k in QUANTUM),
+                                 delay=params["delay"], seed=params["seed"]))
+    expected = [[v.hex() for v in sensor.measure(x)] for _ in range(len(res))]
+    got = [[float(row[n]).hex() for n in ("q_meas[1]", "q_meas[2]", "dq_meas[1]",
+                                          "dq_meas[2]")] for row in res]
+    assert len(got) == 201 and got == expected

@@ -51,13 +51,14 @@ static void format_four(char *buf, size_t size, const double v[SENSOR_N_CHANNELS
 static ModelStatus check_params(const SensorParams *p, const char *prefix,
                                 const ModelLogger *logger)
 {
+    const SensorCheck check = sensor_params_check(p);
     char four[160];
-    switch (sensor_params_check(p)) {
+    switch (check) {
     case SENSOR_VALID:
         return MODEL_OK;
     case SENSOR_BAD_NOISE_STD:
     case SENSOR_BAD_QUANTUM: {
-        const int noise = sensor_params_check(p) == SENSOR_BAD_NOISE_STD;
+        const int noise = check == SENSOR_BAD_NOISE_STD;
         format_four(four, sizeof four, noise ? p->noise_std : p->quantum);
         model_log(logger, MODEL_ERROR, "%s: parameter out of range: %s: expected 4 finite "
                   "numbers >= 0 (one per channel " CHANNELS_REPR "), got %s", prefix,
