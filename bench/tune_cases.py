@@ -60,14 +60,16 @@ chattering = 1.0
 tv_per_s = 100.0
 {sensor}"""
 
-SENSOR = """
+#: The sensor noise per measured channel (the Sensor's noise_* parameters, in order).
+NOISE = {"noise_q[1]": 2e-4, "noise_q[2]": 2e-4, "noise_dq[1]": 1e-3, "noise_dq[2]": 1e-3}
+SENSOR = f"""
 [tune.sensor]
-noise_std = [2e-4, 2e-4, 1e-3, 1e-3]
+noise_std = {list(NOISE.values())}
 """
-#: The same sensor as values of the tuning system's components (for the C host).
-SENSOR_PARAMS = {"Arm.coriolis_paper": True, "Sensor.noise_q[1]": 2e-4,
-                 "Sensor.noise_q[2]": 2e-4, "Sensor.noise_dq[1]": 1e-3,
-                 "Sensor.noise_dq[2]": 1e-3, "Sensor.seed": 1}
+#: The same sensor as values of the tuning system's components (for the C host), with the
+#: spec's fixed plant setting.
+SENSOR_PARAMS = {"Arm.coriolis_paper": True, "Sensor.seed": 1,
+                 **{f"Sensor.{k}": v for k, v in NOISE.items()}}
 
 
 def _tune_rate(fmus: Path, out: Path, sensor: bool) -> dict[str, Any]:

@@ -926,26 +926,28 @@ def sc_sensor_kinds(fmu_dir: str) -> None:
             rows.append(h.get_reals(MEAS))
         # back to sample half - 1 and on again: the same measurements
         h.fmu.setFMUstate(state)
-        again = []
-        for k in range(half, min(n, half + 60)):
-            h.set_reals(ARM_X, sensor_inputs(k))
-            assert h.step((k - 1) * H) == 0
-            again.append(h.get_reals(MEAS))
+        again = _sensor_on(h, half, n)
         h.fmu.freeFMUstate(state)
         h.free()
         g = Host(fmu_dir, "Sensor", "S2", logging=False)
         g.init(params)
         g.fmu.setFMUstate(g.fmu.deSerializeFMUstate(blob))
-        copied = []
-        for k in range(half, min(n, half + 60)):
-            g.set_reals(ARM_X, sensor_inputs(k))
-            assert g.step((k - 1) * H) == 0
-            copied.append(g.get_reals(MEAS))
+        copied = _sensor_on(g, half, n)
         g.free()
         out[name] = {"rows": [[v.hex() for v in r] for r in rows],
                      "rollback_same": again == rows[half:half + 60],
                      "copy_same": copied == rows[half:half + 60]}
     result(cases=out)
+
+
+def _sensor_on(h: Host, k0: int, n: int) -> list[list[float]]:
+    """Up to 60 samples of h's Sensor from sample k0 (of n), on sensor_inputs."""
+    rows = []
+    for k in range(k0, min(n, k0 + 60)):
+        h.set_reals(ARM_X, sensor_inputs(k))
+        assert h.step((k - 1) * H) == 0
+        rows.append(h.get_reals(MEAS))
+    return rows
 
 
 SCENARIOS.update(sensor_loop=sc_sensor_loop, sensor_alone=sc_sensor_alone,

@@ -35,6 +35,7 @@ class Unit:
         self.version = int(self.md.fmiVersion[0])
         self.dir = unzip or extract(fmu)
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.types = {v.name: v.type for v in self.md.modelVariables}
         self.messages: list[tuple[int, str]] = []
         ident = self.md.coSimulation.modelIdentifier
         if self.version == 2:
@@ -79,9 +80,8 @@ class Unit:
         self.s.exitInitializationMode()
 
     def set(self, **values: float) -> None:
-        types = {v.name: v.type for v in self.md.modelVariables}
         for name, v in values.items():
-            if types[name] in ("Integer", "Int32"):
+            if self.types[name] in ("Integer", "Int32"):
                 (self.s.setInteger if self.version == 2 else self.s.setInt32)(
                     [self.vr[name]], [int(v)])
             else:
@@ -844,8 +844,8 @@ def case_forged_states(fmu: str) -> None:
                    ("unused delay line = 1", forge(data, line + 3 * 32,
                                                    struct.pack("<d", 1.0))),
                    ("measurement q[1] = 2", forge(data, end, struct.pack("<d", 2.0)))]
-        # every slot before and in the used line (delay 3), and the measurement; the unused
-        # line is one zero check (its first slot is forged above)
+        # every slot before and in the used line (delay 3) and of the first unused entry, and
+        # the measurement; the rest of the unused line is the same zero check
         slots = [(model, line + 4 * 32), (end, None)]
     else:
         forged += [("parameter amplitude[1] = inf",

@@ -233,6 +233,8 @@ def test_win64_sensor_noise_is_numpys_but_for_rare_tail_ulps(wine, work):
     bit for bit except tail samples (|x| > r, about 1 in 4000), whose log1p is the platform's:
     measured 4 of 4,000,000 differing, each by one unit in the last place (the stream stays
     aligned: the next samples equal numpy's)."""
+    from fmu_plant.ziggurat import ZIGGURAT_R
+
     exe, env, _ = wine
     src = ROOT / "fmu_plant" / "c"
     dump = work / "sensor_noise_dump.exe"
@@ -251,7 +253,7 @@ def test_win64_sensor_noise_is_numpys_but_for_rare_tail_ulps(wine, work):
     assert len(got) == n
     differ = np.nonzero(got.view(np.uint64) != want.view(np.uint64))[0]
     assert len(differ) <= 40, len(differ)  # 1e-5; measured 4
-    assert np.all(np.abs(want[differ]) > 3.6541528853610088), want[differ]  # tail samples
+    assert np.all(np.abs(want[differ]) > float(ZIGGURAT_R)), want[differ]  # tail samples
     assert np.all(np.abs(got[differ].view(np.int64) - want[differ].view(np.int64)) == 1)
 
 

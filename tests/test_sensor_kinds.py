@@ -22,10 +22,15 @@ NOISE = ("noise_q[1]", "noise_q[2]", "noise_dq[1]", "noise_dq[2]")
 QUANTUM = ("quantum_q[1]", "quantum_q[2]", "quantum_dq[1]", "quantum_dq[2]")
 
 
+def _sensor(params: dict) -> Sensor:
+    """The numpy Sensor of the FMU parameters ``params`` (the others at their defaults)."""
+    return Sensor(SensorParams(noise_std=tuple(params.get(k, 0.0) for k in NOISE),
+                               quantum=tuple(params.get(k, 0.0) for k in QUANTUM),
+                               delay=params.get("delay", 0), seed=params.get("seed", 0)))
+
+
 def _inprocess(params: dict, n: int) -> list[list[str]]:
-    sensor = Sensor(SensorParams(noise_std=tuple(params.get(k, 0.0) for k in NOISE),
-                                 quantum=tuple(params.get(k, 0.0) for k in QUANTUM),
-                                 delay=params.get("delay", 0), seed=params.get("seed", 0)))
+    sensor = _sensor(params)
     return [[v.hex() for v in sensor.measure(sensor_inputs(k))] for k in range(n)]
 
 
@@ -79,9 +84,7 @@ def test_the_fmi3_sensor_measures_the_same():
                        start_values={**params, **dict(zip(ARM_X, x))}, stop_time=0.2,
                        step_size=1e-3, output_interval=1e-3,
                        output=["q_meas[1]", "q_meas[2]", "dq_meas[1]", "dq_meas[2]"])
-    sensor = Sensor(SensorParams(noise_std=tuple(params.get(k, 0.0) for k in NOISE),
-                                 quantum=tuple(params.get(k, 0.0) for k in QUANTUM),
-                                 delay=params["delay"], seed=params["seed"]))
+    sensor = _sensor(params)
     expected = [[v.hex() for v in sensor.measure(x)] for _ in range(len(res))]
     got = [[float(row[n]).hex() for n in ("q_meas[1]", "q_meas[2]", "dq_meas[1]",
                                           "dq_meas[2]")] for row in res]

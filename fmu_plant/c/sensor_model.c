@@ -77,16 +77,32 @@ static ModelStatus check_params(const SensorParams *p, const char *prefix,
     }
 }
 
-/* SensorStepper._measure: the inputs checked finite, measured, the outputs published. */
-static ModelStatus measure(SensorData *d, ModelValues *values, const char *prefix,
-                           ModelStatus failure, const ModelLogger *logger)
+/* What a failure of measure() is prefixed with: at initialization, or at step time t (formatted
+ * only when a failure is logged: the step itself formats nothing). */
+static void failure_prefix(char *buf, size_t size, int step, double t)
 {
+    char text[32];
+    if (!step) {
+        snprintf(buf, size, "initialization failed");
+        return;
+    }
+    model_format_real(text, sizeof text, t);
+    snprintf(buf, size, "t = %s", text);
+}
+
+/* SensorStepper._measure: the inputs checked finite, measured, the outputs published; a
+ * failure is MODEL_ERROR at initialization (step 0), MODEL_DISCARD in a step at t. */
+static ModelStatus measure(SensorData *d, ModelValues *values, int step, double t,
+                           const ModelLogger *logger)
+{
+    const ModelStatus failure = step ? MODEL_DISCARD : MODEL_ERROR;
     double x[SENSOR_N_CHANNELS], y[SENSOR_N_CHANNELS];
-    char a[32], b[32];
+    char prefix[48], a[32], b[32];
     int c;
     for (c = 0; c < SENSOR_N_CHANNELS; c++) {
         x[c] = values->real[X_INDEX[c]];
         if (!isfinite(x[c])) {
+            failure_prefix(prefix, sizeof prefix, step, t);
             model_format_real(a, sizeof a, x[c]);
             model_log(logger, failure, "%s: input %s = %s is not finite", prefix, X_NAMES[c],
                       a);
@@ -95,6 +111,7 @@ static ModelStatus measure(SensorData *d, ModelValues *values, const char *prefi
     }
     c = sensor_measure(&d->s, x, y);
     if (c) {
+        failure_prefix(prefix, sizeof prefix, step, t);
         model_format_real(a, sizeof a, y[c - 1]);
         model_format_real(b, sizeof b, d->s.p.quantum[c - 1]);
         model_log(logger, failure, "%s: quantisation of %s overflows: %s / quantum %s is not "
@@ -110,23 +127,19 @@ ModelStatus model_initialize(void *data, ModelValues *values, double start_time,
 {
     SensorData *d = (SensorData *)data;
     SensorParams p;
-    (void)start_time;
     memset(&p, 0, sizeof p);
     read_params(values, &p);
     if (check_params(&p, "initialization failed", logger) != MODEL_OK) return MODEL_ERROR;
     sensor_reset(&d->s, &p);
-    return measure(d, values, "initialization failed", MODEL_ERROR, logger);
+    return measure(d, values, 0, start_time, logger);
 }
 
 ModelStatus model_do_step(void *data, ModelValues *values, double t, double h, double host_h,
                           const ModelLogger *logger)
 {
-    char prefix[48], text[32];
     (void)h;
     (void)host_h;
-    model_format_real(text, sizeof text, t);
-    snprintf(prefix, sizeof prefix, "t = %s", text);
-    return measure((SensorData *)data, values, prefix, MODEL_DISCARD, logger);
+    return measure((SensorData *)data, values, 1, t, logger);
 }
 
 /* model.h: the sensor's part of a state. Its parameters are those of the state's values
