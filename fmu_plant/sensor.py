@@ -141,8 +141,9 @@ class Sensor:
     def measure(self, x: Sequence[float]) -> list[float]:
         """The measurement read at this period from the true state ``x`` (4 floats).
 
-        Raises ValueError if ``x`` does not have 4 values, or if a quantisation overflows
-        (a value over a quantum that is not finite).
+        Raises ValueError if ``x`` does not have 4 values, if a quantisation overflows (a
+        value over a quantum that is not finite), or if a channel's measurement is not finite
+        (a finite ``x`` plus noise, or rounded to a quantum, beyond the largest double).
         """
         if len(x) != 4:
             raise ValueError(f"x: expected 4 values {SENSOR_CHANNELS}, got {len(x)}")
@@ -160,6 +161,10 @@ class Sensor:
                     raise ValueError(f"quantisation of {SENSOR_CHANNELS[c]} overflows: {v!r} / "
                                      f"quantum {q!r} is not finite")
                 v = q * round(r)
+            if not math.isfinite(v):
+                raise ValueError(f"measurement of {SENSOR_CHANNELS[c]} overflows: "
+                                 f"{float(xc)!r} with noise_std {std!r} and quantum {q!r} "
+                                 f"gives {v!r}")
             y.append(v)
         self.samples += 1
         if p.delay == 0:

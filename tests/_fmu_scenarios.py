@@ -337,11 +337,19 @@ def _drive(host: Host, kind: str, k0: int, n_steps: int) -> list:
     return out
 
 
-def sc_state(fmu_dir: str, name: str, kind: str) -> None:
+def sc_state(fmu_dir: str, name: str, kind: str, *pairs: str) -> None:
+    """Rollback, serialized copy, reset and a state from before initialization, each
+    replayed; ``pairs``: parameters ``name=value`` of every instance."""
+    params = {k: float(v) for k, v in (p.split("=") for p in pairs)}
     a = Host(fmu_dir, name, "A")
-    a.init()
+    a.init(params)
     first = _drive(a, kind, 0, 60)
     s0 = a.fmu.getFMUstate()
+    # a controller with a boundary layer (phi > 0): where its s is inside the layer, z
+    # integrates s / phi, not sign(s), so the state holds values other than -1, 0, 1
+    layer = ([si / ph if ph else None for si, ph in
+              zip(a.get_reals(["s[1]", "s[2]"]), a.get_reals(["phi[1]", "phi[2]"]))]
+             if "phi[1]" in a.vr else [])
     y1 = _drive(a, kind, 60, 40)
     a.fmu.setFMUstate(s0)
     y2 = _drive(a, kind, 60, 40)
@@ -349,7 +357,7 @@ def sc_state(fmu_dir: str, name: str, kind: str) -> None:
     y3 = _drive(a, kind, 60, 40)
     blob = a.fmu.serializeFMUstate(s0)
     b = Host(fmu_dir, name, "B")
-    b.init()
+    b.init(params)
     _drive(b, kind, 0, 5)  # B is elsewhere: the deserialised state must override everything
     sb = b.fmu.deSerializeFMUstate(blob)
     b.fmu.setFMUstate(sb)
@@ -358,18 +366,18 @@ def sc_state(fmu_dir: str, name: str, kind: str) -> None:
     a.fmu.freeFMUstate(s0)
     # fmi2Reset returns to the freshly instantiated state
     a.fmu.reset()
-    a.init()
+    a.init(params)
     y5 = _drive(a, kind, 0, 100)
     c = Host(fmu_dir, name, "C")
-    c.init()
+    c.init(params)
     y6 = _drive(c, kind, 0, 100)
     # state saved before initialization, restored after some steps
     d = Host(fmu_dir, name, "D")
     s_inst = d.fmu.getFMUstate()
-    d.init()
+    d.init(params)
     _drive(d, kind, 0, 10)
     d.fmu.setFMUstate(s_inst)
-    d.init()
+    d.init(params)
     y7 = _drive(d, kind, 0, 100)
     for h in (a, b, c, d):
         h.free()
@@ -381,6 +389,7 @@ def sc_state(fmu_dir: str, name: str, kind: str) -> None:
         reset_equal_first=y5[:60] == first and y5[60:] == y1,
         before_init_state_equal=y7 == y6,
         changed=y1[0] != y1[-1],
+        s_over_phi=layer,
         state_bytes=len(blob),
     )
 
@@ -950,8 +959,38 @@ def _sensor_on(h: Host, k0: int, n: int) -> list[list[float]]:
     return rows
 
 
+#: Measurements the Sensor refuses, both kinds (tests/test_sensor_kinds.py): name ->
+#: (parameters, the true state at initialization then at each step); the last fails.
+SENSOR_REFUSALS = {
+    "quantisation quotient overflows": ({"quantum_q[1]": 1e-300},
+                                        [[0.0] * 4, [1e10, 0.0, 0.0, 0.0]]),
+    "noise beyond the largest double, delayed": ({"noise_dq[2]": 1e308, "delay": 2, "seed": 0},
+                                                 [[0.0] * 4, [0.0, 0.0, 0.0, sys.float_info.max]]),
+    "quantisation rounds beyond the largest double": ({"quantum_q[2]": 1e308},
+                                                      [[0.0] * 4, [0.0, 1.7e308, 0.0, 0.0]]),
+    "noise beyond the largest double at initialization": ({"noise_dq[2]": 1e308, "seed": 18},
+                                                          [[0.0] * 4]),
+}
+
+
+def sc_sensor_refusals(fmu_dir: str) -> None:
+    """Every SENSOR_REFUSALS case on the Sensor of fmu_dir: the status of initialization, of
+    each step, and of one more step after the failure; the messages logged."""
+    out = {}
+    for name, (params, rows) in SENSOR_REFUSALS.items():
+        h = Host(fmu_dir, "Sensor", "R", logging=True)
+        statuses = [h.try_init({**params, **dict(zip(ARM_X, rows[0]))})]
+        for k, x in enumerate(rows[1:]):
+            h.set_reals(ARM_X, x)
+            statuses.append(h.step(k * H))
+        statuses.append(h.step((len(rows) - 1) * H))
+        out[name] = {"statuses": statuses, "messages": [m for st, _, m in h.messages if st]}
+        h.free()
+    result(cases=out)
+
+
 SCENARIOS.update(sensor_loop=sc_sensor_loop, sensor_alone=sc_sensor_alone,
-                 sensor_kinds=sc_sensor_kinds)
+                 sensor_kinds=sc_sensor_kinds, sensor_refusals=sc_sensor_refusals)
 
 
 if __name__ == "__main__":

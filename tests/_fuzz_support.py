@@ -23,6 +23,11 @@ from _native_support import extract, fmpy_include
 __all__ = ["HARNESS", "SEEDS", "FuzzRun", "compile_harness", "line_coverage", "replay_coverage",
            "run_fuzzer"]
 
+#: Byte ranges [from, to) of a model's state block that hold integers, not doubles (any bit
+#: pattern: the harness's finiteness scan skips them), by model identifier. sensor_model.c's
+#: SensorData: delay and seed at 64, the four PCG64 generators at 80, samples and head to 224.
+STATE_INTEGERS = {"Sensor": (64, 224)}
+
 HERE = Path(__file__).resolve().parent
 HARNESS = HERE / "fuzz" / "fuzz_fmi.c"
 SEEDS = HERE / "fuzz" / "corpus" / "seeds"
@@ -50,8 +55,11 @@ def compile_harness(fmu: Path, dest: Path, coverage: bool = False) -> Path:
     d = extract(fmu, dest)
     text = (d / "modelDescription.xml").read_text()
     version = 2 if 'fmiVersion="2' in text else 3
+    model = re.search(r'modelIdentifier="([^"]+)"', text).group(1)
+    integers = ",".join(map(str, STATE_INTEGERS.get(model, (0, 0))))
     exe = dest / f"fuzz_{fmu.stem}_fmi{version}{'_cov' if coverage else ''}"
     cmd = [cc, "-std=c99", "-g", "-O1", f"-DFUZZ_FMI={version}",
+           f"-DFUZZ_STATE_INTEGERS={integers}",
            "-fsanitize=fuzzer,address,undefined", "-fno-sanitize-recover=all",
            "-Wall", "-Wextra", "-Werror", f"-I{d / 'sources'}", f"-I{fmpy_include()}"]
     if coverage:

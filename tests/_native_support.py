@@ -37,6 +37,8 @@ __all__ = [
     "clean_env",
     "wine_env",
     "AARCH64_SYSROOT",
+    "format_real_values",
+    "compile_format_dump",
 ]
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -134,6 +136,45 @@ def extract(fmu: Path, dest: Path) -> Path:
         with zipfile.ZipFile(fmu) as zf:
             zf.extractall(d)
     return d
+
+
+def format_real_values(n: int = 20000, seed: int = 5) -> list[float]:
+    """Doubles for the check of the native messages' formatter against ``repr``: every
+    boundary of repr's positional range (1e-5..1e16 and their neighbours), whole numbers and
+    short decimals of every magnitude, signed zeros, subnormals, the extremes, and ``n``
+    random bit patterns (finite, NaN and infinities included)."""
+    import math
+    import struct
+
+    rng = __import__("random").Random(seed)
+    xs = [0.0, -0.0, 5e-324, -5e-324, 2.2250738585072014e-308, sys.float_info.max,
+          -sys.float_info.max, math.inf, -math.inf, math.nan, 0.1, 0.5, 1.0, -1.0, 1 / 3]
+    for e in range(-12, 25):
+        for m in (1.0, 1.5, 9.999999999999998, 1.2345678901234567, 7.0):
+            x = m * 10.0 ** e
+            xs += [x, -x, math.nextafter(x, math.inf), math.nextafter(x, -math.inf)]
+    xs += [float(k) for k in (10**15 - 1, 10**15, 10**16 - 2, 10**16, 2**53, 2**53 + 2)]
+    xs += [struct.unpack("<d", rng.getrandbits(64).to_bytes(8, "little"))[0]
+           for _ in range(n)]
+    return xs
+
+
+def compile_format_dump(fmu_dir: Path, dest: Path, target: str = "linux64") -> Path:
+    """``tests/c_host/format_real_dump.c`` linked with the shipped sources of the FMI 2.0 FMU
+    unzipped in ``fmu_dir`` (its ``<SourceFiles>``) for ``target`` (linux64 with gcc, win64
+    with mingw-w64)."""
+    from xml.etree import ElementTree as ET
+
+    md = ET.parse(fmu_dir / "modelDescription.xml").getroot()
+    sources = [str(fmu_dir / "sources" / f.get("name"))
+               for f in md.iterfind("CoSimulation/SourceFiles/File")]
+    cc, exe = (("x86_64-w64-mingw32-gcc", dest / "format_real_dump.exe") if target == "win64"
+               else ("gcc", dest / "format_real_dump"))
+    subprocess.run([cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror",
+                    f"-I{fmu_dir / 'sources'}", f"-I{fmpy_include()}",
+                    str(HOST_SRC.parent / "format_real_dump.c"), *sources, "-lm", "-o",
+                    str(exe)], check=True, capture_output=True, text=True, timeout=120)
+    return exe
 
 
 def _win_path(p: Path) -> str:

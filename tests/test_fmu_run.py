@@ -6,7 +6,8 @@ from __future__ import annotations
 import math
 
 import pytest
-from _fmu_support import EXAMPLE_TOML, GENERIC_NAME, run_scenario
+from _fmu_support import EXAMPLE_TOML, GENERIC_NAME, built_fmus, run_scenario
+from _native_support import native_fmus
 
 pytestmark = pytest.mark.fmu
 
@@ -33,14 +34,24 @@ def test_libcosim_jacobi_equals_fmpy_jacobi():
     assert 0.45 < r["jacobi_vs_gauss_seidel_x"] < 0.55, r
 
 
+@pytest.mark.parametrize("fmus", ["pythonfmu", "native"])
 @pytest.mark.parametrize("name,kind", [("IT2AFSTC", "controller"), ("FSTC", "controller"),
                                        ("FSMC", "controller"), ("TwoLinkArm", "plant"),
-                                       ("Reference", "reference")])
-def test_fmu_state_save_restore_serialize_reset(name, kind):
-    r = run_scenario("state", name, kind)
+                                       ("Reference", "reference"),
+                                       ("IT2AFSTCsmooth", "controller"),
+                                       ("IT2AFSTCsmoothnoise", "controller")])
+def test_fmu_state_save_restore_serialize_reset(name, kind, fmus):
+    """Both kinds: a state restores, serializes and deserializes bit for bit, also that of a
+    preset with a boundary layer taken while s is inside it (the native FMU once refused its
+    own state there: it checked z's integrand to be sign(s))."""
+    layer = ("phi[1]=20", "phi[2]=20") if "smooth" in name else ()  # s well inside
+    r = run_scenario("state", name, kind, *layer,
+                     fmu_dir=built_fmus() if fmus == "pythonfmu" else native_fmus() / "native")
     for key in ("restore_equal", "restore_again_equal", "deserialized_equal",
                 "reset_equal_fresh", "reset_equal_first", "before_init_state_equal", "changed"):
         assert r[key] is True, (key, r)
+    if "smooth" in name:
+        assert any(v is not None and 0 < abs(v) < 1 for v in r["s_over_phi"]), r["s_over_phi"]
 
 
 def test_bad_inputs_discard_latch_and_log():

@@ -23,3 +23,27 @@ def test_fuzz_harness_fixed_runs(name: str, version: int, tmp_path: Path) -> Non
     run = run_fuzzer(exe, tmp_path / "corpus", runs=RUNS, seed=1, timeout=300)
     assert run.returncode == 0 and run.findings == 0, run.output[-4000:]
     assert run.executions >= RUNS, run.output[-2000:]
+
+
+def test_the_skipped_integer_words_are_the_sensors(tmp_path: Path) -> None:
+    """STATE_INTEGERS names the Sensor's integer words as sensor.h lays them out (the first
+    member of its model block is the Sensor): delay and seed, the generators, the sample
+    count and head; the doubles (settings, delay line) on either side."""
+    import subprocess
+
+    from _fuzz_support import STATE_INTEGERS
+    from _native_support import extract
+
+    d = extract(native_fmus() / "native" / "Sensor.fmu", tmp_path)
+    src = tmp_path / "layout.c"
+    src.write_text('#include <stddef.h>\n#include <stdio.h>\n#include "sensor.h"\n'
+                   "int main(void) { printf(\"%zu %zu %zu\\n\", offsetof(Sensor, p) + "
+                   "offsetof(SensorParams, delay), offsetof(Sensor, line), "
+                   "offsetof(SensorParams, quantum) + sizeof(double) * SENSOR_N_CHANNELS);"
+                   " return 0; }\n")
+    exe = tmp_path / "layout"
+    subprocess.run(["gcc", "-std=c99", f"-I{d / 'sources'}", str(src), "-o", str(exe)],
+                   check=True, capture_output=True, timeout=60)
+    first, line, settings_end = map(int, subprocess.run(
+        [str(exe)], check=True, capture_output=True, text=True, timeout=30).stdout.split())
+    assert STATE_INTEGERS["Sensor"] == (first, line) and settings_end == first

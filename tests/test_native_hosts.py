@@ -25,9 +25,11 @@ from _native_support import (
     NATIVE_NAMES,
     ROOT,
     clean_env,
+    compile_format_dump,
     compile_host,
     extract,
     fmpy_include,
+    format_real_values,
     native_fmus,
     read_csv,
     run_host,
@@ -255,6 +257,24 @@ def test_win64_sensor_noise_is_numpys_but_for_rare_tail_ulps(wine, work):
     assert len(differ) <= 40, len(differ)  # 1e-5; measured 4
     assert np.all(np.abs(want[differ]) > float(ZIGGURAT_R)), want[differ]  # tail samples
     assert np.all(np.abs(got[differ].view(np.int64) - want[differ].view(np.int64)) == 1)
+
+
+def test_win64_messages_read_as_pythons_repr(wine, native, work):
+    """The native messages' formatter compiled for win64 (msvcrt's printf, whose exponents
+    have three digits) writes every double as Python's repr does, as on Linux."""
+    exe, env, _ = wine
+    d = work / "format_win64"
+    d.mkdir()
+    dump = compile_format_dump(extract(native / "native" / "Reference.fmu", d), d, "win64")
+    xs = format_real_values()
+    np.array(xs, dtype=np.float64).tofile(d / "values.bin")
+    proc = subprocess.run([exe, str(dump), str(d / "values.bin")], env=env,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    out = proc.stdout.splitlines()
+    assert len(out) == len(xs)
+    wrong = [(x, got) for x, got in zip(xs, out) if got != repr(x)]
+    assert not wrong, wrong[:10]
 
 
 def test_win64_host_equals_linux_host_on_the_test_fmu(wine, linux_host, dahlquist_ssp, work):

@@ -3,14 +3,15 @@
 the largest FMI seed) run under fmpy against the pythonfmu Sensor and the native (C) Sensor,
 every measurement compared bit for bit with each other and with the numpy
 :class:`fmu_plant.sensor.Sensor` in this process; FMU states (rollback, serialized copy)
-continue the same."""
+continue the same; one table of measurements both refuse (``SENSOR_REFUSALS``) with numpy's
+message and the same statuses."""
 
 from __future__ import annotations
 
 import math
 
 import pytest
-from _fmu_scenarios import ARM_X, SENSOR_CASES, sensor_inputs
+from _fmu_scenarios import ARM_X, SENSOR_CASES, SENSOR_REFUSALS, sensor_inputs
 from _fmu_support import built_fmus, run_scenario
 from _native_support import native_fmus
 
@@ -89,3 +90,30 @@ def test_the_fmi3_sensor_measures_the_same():
     got = [[float(row[n]).hex() for n in ("q_meas[1]", "q_meas[2]", "dq_meas[1]",
                                           "dq_meas[2]")] for row in res]
     assert len(got) == 201 and got == expected
+
+
+@pytest.fixture(scope="module")
+def refusals() -> dict[str, dict]:
+    return {"pythonfmu": run_scenario("sensor_refusals", fmu_dir=built_fmus())["cases"],
+            "native": run_scenario("sensor_refusals", fmu_dir=native_fmus() / "native")["cases"]}
+
+
+@pytest.mark.parametrize("case", list(SENSOR_REFUSALS))
+def test_both_kinds_refuse_what_numpy_refuses(refusals, case):
+    """A measurement that overflows (the quotient of a quantisation; noise or a quantisation
+    beyond the largest double, which a delay would otherwise hold and publish later) fails
+    the call that measures it: fmi2Error at initialization, fmi2Discard in a step (then
+    latched), with numpy's message."""
+    params, rows = SENSOR_REFUSALS[case]
+    sensor = _sensor(params)
+    for x in rows[:-1]:
+        sensor.measure(x)
+    with pytest.raises(ValueError) as exc:
+        sensor.measure(rows[-1])
+    prefix = "initialization failed: " if len(rows) == 1 else "t = 0.0: "
+    want = [0] * (len(rows) - 1) + ([3, 3] if len(rows) == 1 else [2, 2])
+    for kind, cases in refusals.items():
+        got = cases[case]
+        assert got["statuses"] == want, (kind, got)
+        assert any(m.endswith(prefix + str(exc.value)) or prefix + str(exc.value) + ";" in m
+                   for m in got["messages"]), (kind, got["messages"])

@@ -458,7 +458,7 @@ static int same_bits(const void *a, const void *b, size_t n) { return memcmp(a, 
  * consistent with its own structure `fresh` (the controller its parameters build). */
 static int check_learned(const Controller *c, const Controller *fresh, const ModelLogger *logger)
 {
-    double ga[CTL_P], gb[CTL_P], zero[CTL_P], utmp[CTL_K], smin;
+    double ga[CTL_P], gb[CTL_P], zero[CTL_P], utmp[CTL_K], integrand[CTL_P], smin;
     int i, uses = 0;
 #if CTL_HAS_THETA_BOUND
     const double bound = CTL_THETA_BOUND;
@@ -478,9 +478,13 @@ static int check_learned(const Controller *c, const Controller *fresh, const Mod
         || check_finite_array(logger, "velocity estimate x'", c->vel1, CTL_P, 0.0)
         || check_finite_array(logger, "last measured x", c->x_prev, CTL_P, 0.0))
         return 1;
+    /* what z integrates is that of the controller's s: sign(s), or sat(s / phi) inside a
+     * boundary layer (the step commits both from the same s) */
+    z_integrand(c->s, c->phi, integrand);
     for (i = 0; i < CTL_P; ++i)
-        if (!(c->sign_s[i] == -1.0 || c->sign_s[i] == 0.0 || c->sign_s[i] == 1.0))
-            return bad_field(logger, "sign(s)", i, c->sign_s[i], "is not -1, 0 or 1") != 0;
+        if (!same_bits(&c->sign_s[i], &integrand[i], sizeof integrand[i]))
+            return bad_field(logger, "z's integrand sign(s) or sat(s/phi)", i, c->sign_s[i],
+                             "is not that of the controller's s") != 0;
     if (!isfinite(c->t)) return bad_field(logger, "controller t", -1, c->t, "is not finite") != 0;
     if (c->has_t != 0 && c->has_t != 1)
         return bad_field(logger, "controller has_t", -1, c->has_t, "is not 0 or 1") != 0;

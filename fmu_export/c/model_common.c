@@ -8,9 +8,13 @@
 #include <stdlib.h>
 #include <string.h>
 
+/* x as Python's repr writes it: the shortest digits that read back as x, positional for
+ * decimal exponents -4..15 (with ".0" when whole), else "<digits>e<sign><2+ digits>" (whatever
+ * exponent width the C library prints: msvcrt's has three digits). */
 void model_format_real(char *buf, size_t size, double x)
 {
-    int prec;
+    char sci[40], *e;
+    int prec, exp10;
     if (size == 0) return;
     if (isnan(x)) {
         snprintf(buf, size, "nan");
@@ -21,10 +25,18 @@ void model_format_real(char *buf, size_t size, double x)
         return;
     }
     for (prec = 1; prec <= 17; ++prec) {
-        snprintf(buf, size, "%.*g", prec, x);
-        if (strtod(buf, NULL) == x) break;
+        snprintf(sci, sizeof sci, "%.*e", prec - 1, x);
+        if (strtod(sci, NULL) == x) break;
     }
-    if (strpbrk(buf, ".e") == NULL && strlen(buf) + 3 <= size) strcat(buf, ".0");
+    e = strchr(sci, 'e');
+    exp10 = atoi(e + 1);
+    if (exp10 < -4 || exp10 >= 16) {
+        *e = '\0';
+        snprintf(buf, size, "%se%c%02d", sci, exp10 < 0 ? '-' : '+', abs(exp10));
+        return;
+    }
+    snprintf(buf, size, "%.*f", prec - 1 - exp10 > 0 ? prec - 1 - exp10 : 0, x);
+    if (strchr(buf, '.') == NULL && strlen(buf) + 3 <= size) strcat(buf, ".0");
 }
 
 void model_log(const ModelLogger *logger, ModelStatus status, const char *fmt, ...)

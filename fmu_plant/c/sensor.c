@@ -48,6 +48,10 @@ int sensor_measure(Sensor *s, const double x[SENSOR_N_CHANNELS], double y[SENSOR
             /* Python's round(r) is an int, so no -0.0: adding +0.0 turns -0.0 into 0.0 */
             v = p->quantum[c] * (nearbyint(r) + 0.0);
         }
+        if (!isfinite(v)) {
+            y[c] = v;
+            return -(c + 1);
+        }
         y[c] = v;
     }
     s->samples++;

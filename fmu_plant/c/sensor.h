@@ -48,8 +48,9 @@ SensorCheck sensor_params_check(const SensorParams *p);
 void sensor_reset(Sensor *s, const SensorParams *p);
 
 /* Sensor.measure: the measurement read at this period from the true state x into y; 0, or
- * c + 1 when channel c's quantisation overflows (y[c] then holds the value it divided;
- * x must be finite: the caller checks). */
+ * c + 1 when channel c's quantisation overflows (y[c] then holds the value it divided), or
+ * -(c + 1) when channel c's measurement is not finite (y[c] then holds it; x must be finite:
+ * the caller checks). */
 int sensor_measure(Sensor *s, const double x[SENSOR_N_CHANNELS], double y[SENSOR_N_CHANNELS]);
 
 #endif /* FMU_PLANT_SENSOR_H */

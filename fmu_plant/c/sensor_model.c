@@ -110,6 +110,18 @@ static ModelStatus measure(SensorData *d, ModelValues *values, int step, double 
         }
     }
     c = sensor_measure(&d->s, x, y);
+    if (c < 0) {
+        char std[32], quantum[32];
+        c = -c - 1;
+        failure_prefix(prefix, sizeof prefix, step, t);
+        model_format_real(a, sizeof a, x[c]);
+        model_format_real(std, sizeof std, d->s.p.noise_std[c]);
+        model_format_real(quantum, sizeof quantum, d->s.p.quantum[c]);
+        model_format_real(b, sizeof b, y[c]);
+        model_log(logger, failure, "%s: measurement of %s overflows: %s with noise_std %s and "
+                  "quantum %s gives %s", prefix, X_NAMES[c], a, std, quantum, b);
+        return failure;
+    }
     if (c) {
         failure_prefix(prefix, sizeof prefix, step, t);
         model_format_real(a, sizeof a, y[c - 1]);

@@ -6,10 +6,13 @@
  * The input is a program of byte-coded operations (set a Real/Integer/Boolean variable to a
  * drawn value, step with a drawn t and h, get/set/serialize/forge/deserialize a state, reset,
  * terminate). Oracle (abort on violation, so libFuzzer records the input):
- *  - after every OK doStep, every Real output is finite, and every double of the FMU's own
- *    state's model block (learned parameters, rates, integrals, gains, arm state) is finite
- *    after the last step of a program when it was OK and after OK steps the program marks
- *    (op bit 0x40; serializing at every step would cost most of the executions);
+ *  - after every OK doStep, every Real output is finite; after the last step of a program
+ *    when it was OK and after OK steps the program marks (op bit 0x40; serializing at every
+ *    step would cost most of the executions), every double of the FMU's own state's model
+ *    block (learned parameters, rates, integrals, gains, arm state, delay line) is finite,
+ *    and the FMU accepts that state back (deserializes it: its own checks of every value's
+ *    range). The block's integer words (counters, generator states: any bit pattern) are
+ *    not doubles: -DFUZZ_STATE_INTEGERS=from,to,... lists their byte ranges;
  *  - a forged serialized state (a valid checksum over forged bytes) that is accepted leaves an
  *    instance whose outputs are finite and whose next OK step is healthy;
  *  - no doStep takes more than FUZZ_STEP_CPU_S of processor time (every step is bounded);
@@ -30,6 +33,10 @@
 #include "fmi2Functions.h"
 #else
 #include "fmi3Functions.h"
+#endif
+
+#ifndef FUZZ_STATE_INTEGERS
+#define FUZZ_STATE_INTEGERS 0, 0
 #endif
 
 #define FUZZ_STEP_CPU_S 1.0
@@ -197,11 +204,23 @@ static void outputs_finite(Inst c, const char *when)
 static int get_state(Inst c, State *s);
 static void free_state(Inst c, State *s);
 
+/* Byte ranges [from, to) of the model block that hold integers (FUZZ_STATE_INTEGERS). */
+static const size_t STATE_INTEGERS[] = {FUZZ_STATE_INTEGERS};
+
+static int integer_word(size_t offset)
+{
+    size_t k;
+    for (k = 0; k + 1 < sizeof STATE_INTEGERS / sizeof STATE_INTEGERS[0]; k += 2)
+        if (STATE_INTEGERS[k] <= offset && offset < STATE_INTEGERS[k + 1]) return 1;
+    return 0;
+}
+
 /* The FMU's own state after an OK step: every double of its model block (learned parameters,
- * rates, integrals, gains, the arm state) finite; the block's size is in the header at 40. */
+ * rates, integrals, gains, the arm state, the delay line) finite, the block's size being in
+ * the header at 40; and the serialized state accepted back by the FMU. */
 static void state_finite(Inst c, const char *when)
 {
-    State s = NULL;
+    State s = NULL, back = NULL;
     size_t size = 0, i, n;
     unsigned char *buf;
     uint64_t model = 0;
@@ -223,8 +242,16 @@ static void state_finite(Inst c, const char *when)
     for (i = 0; i < n; i++) {
         double x;
         memcpy(&x, buf + size - (size_t)model + 8 * i, 8);
-        if (!isfinite(x)) fail(when, "model state double", (double)(8 * i));
+        if (!integer_word(8 * i) && !isfinite(x))
+            fail(when, "model state double", (double)(8 * i));
     }
+#if FUZZ_FMI == 2
+    if (fmi2DeSerializeFMUstate(c, (const fmi2Byte *)buf, size, &back) != fmi2OK)
+#else
+    if (fmi3DeserializeFMUState(c, buf, size, &back) != fmi3OK)
+#endif
+        fail(when, "the FMU refuses its own state: deserialize", NAN);
+    free_state(c, &back);
     free(buf);
     free_state(c, &s);
 }
@@ -446,7 +473,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             st = do_step(c, tt, h);
             if (st == OK_) {
                 outputs_finite(c, "an OK step left a non-finite output");
-                if (op & 0x40) state_finite(c, "an OK step left a non-finite learned quantity");
+                if (op & 0x40) state_finite(c, "an OK step left an unhealthy state");
                 last_ok = 1;
                 t = tt + h;
             }
@@ -487,7 +514,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             break;
         }
     }
-    if (running && last_ok) state_finite(c, "the last OK step left a non-finite learned quantity");
+    if (running && last_ok) state_finite(c, "the last OK step left an unhealthy state");
     if (s != NULL) free_state(c, &s);
 #if FUZZ_FMI == 2
     fmi2FreeInstance(c);
