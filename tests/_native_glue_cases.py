@@ -873,6 +873,9 @@ def case_forged_states(fmu: str) -> None:
 
 
 def healthy_or_refused(u: Unit, what: str) -> None:
+    """Finite outputs, then three steps: each refused, or OK with finite outputs; after three
+    OK steps every double of the instance's own state is finite (as the fuzz harness wants:
+    a forged value the checks let through must not survive in the state)."""
     out = outputs(u)
     assert all(math.isfinite(x) for x in out), (what, out)
     for k in range(20, 23):  # the forged states were taken at t = 0.02
@@ -883,6 +886,24 @@ def healthy_or_refused(u: Unit, what: str) -> None:
             assert exc.status in (2, 3), what
             return
         assert all(math.isfinite(x) for x in outputs(u)), (what, k)
+    state_doubles_finite(u, what)
+
+
+def state_doubles_finite(u: Unit, what: str) -> None:
+    """Every double of the model block of u's current state is finite (the block's integer
+    words skipped: STATE_INTEGERS of the fuzz harness)."""
+    import struct
+
+    from _fuzz_support import STATE_INTEGERS
+
+    st = u.get_state()
+    data = u.serialize(st)
+    u.free_state(st)
+    model = _model_offset(data)
+    lo, hi = STATE_INTEGERS.get(u.md.coSimulation.modelIdentifier, (0, 0))
+    bad = [off for off in range(0, len(data) - model - 7, 8) if not lo <= off < hi
+           and not math.isfinite(struct.unpack_from("<d", data, model + off)[0])]
+    assert not bad, (what, "non-finite doubles at model offsets", bad[:8])
 
 
 def case_deserialize_reuse(fmu: str) -> None:

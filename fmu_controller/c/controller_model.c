@@ -21,6 +21,7 @@
  *    gain_a, gain_b, sigma_min_G and clipped_count (ControllerSlave._step).
  */
 #include <math.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -40,7 +41,8 @@ typedef struct {
     double t0;             /* the start time (the grid origin of ControllerSlave.grid_time) */
     double h0;             /* the first step size the model saw (0: none yet) */
     double sample_period;  /* the parameter, checked at initialization */
-    int period_warned;     /* ControllerSlave._period_warned */
+    int64_t period_warned; /* ControllerSlave._period_warned (8 bytes: no padding at the end
+                            * of the block, which a forged state could fill unchecked) */
 } ControllerModel;
 
 static const int X_INDEX[CTL_NP] = CTL_X_INDEX;
@@ -476,8 +478,15 @@ static int check_learned(const Controller *c, const Controller *fresh, const Mod
         || check_finite_array(logger, "gain_b", c->gain_b, CTL_P, 0.0)
         || check_finite_array(logger, "velocity estimate z0", c->vel0, CTL_P, 0.0)
         || check_finite_array(logger, "velocity estimate x'", c->vel1, CTL_P, 0.0)
-        || check_finite_array(logger, "last measured x", c->x_prev, CTL_P, 0.0))
+        || check_finite_array(logger, "last measured x", c->x_prev, CTL_P, 0.0)
+        || check_finite_array(logger, "filtered error", c->err_f, CTL_NP, 0.0))
         return 1;
+    /* without the error low-pass (err_tau = 0) no step writes the filtered errors */
+    if (!(c->params.err_tau > 0.0) && !same_bits(c->err_f, fresh->err_f, sizeof c->err_f)) {
+        model_log(logger, MODEL_ERROR, "state refused: the filtered errors are not zero, "
+                  "but err_tau = 0 (no error low-pass)");
+        return 1;
+    }
     /* what z integrates is that of the controller's s: sign(s), or sat(s / phi) inside a
      * boundary layer (the step commits both from the same s) */
     z_integrand(c->s, c->phi, integrand);
@@ -543,7 +552,8 @@ ModelStatus model_validate_state(const void *data, const ModelValues *values, in
     if (!(isfinite(m->h0) && m->h0 >= 0.0))
         return bad_field(logger, "first step size", -1, m->h0, "is not finite and >= 0");
     if (m->period_warned != 0 && m->period_warned != 1)
-        return bad_field(logger, "period warning flag", -1, m->period_warned, "is not 0 or 1");
+        return bad_field(logger, "period warning flag", -1, (double)m->period_warned,
+                         "is not 0 or 1");
     /* the structure: rebuilt from the state's own parameters by model_initialize */
     if (model_state_rebuild(&fresh, sizeof fresh, values, m->t0, logger) != MODEL_OK)
         return MODEL_ERROR;

@@ -7,6 +7,14 @@
 #include <stdio.h>
 #include <string.h>
 
+/* x as Python's repr writes it (model_format_real), into the caller's buffer: the glue's
+ * messages read as the pythonfmu FMUs' ones. */
+static const char *repr_real(char buf[32], double x)
+{
+    model_format_real(buf, 32, x);
+    return buf;
+}
+
 #define FMU_INSTANCE_MAGIC 0x46a7c3e1UL
 #define FMU_STATE_MAGIC 0x5e1f0a3dUL
 #define FMU_SERIAL_VERSION 1u
@@ -253,7 +261,9 @@ ModelStatus fmu_setup_experiment(FmuInstance *inst, const char *fn, double start
 {
     if (fmu_require_phase(inst, fn, FMU_MASK(FMU_INSTANTIATED)) != MODEL_OK) return MODEL_ERROR;
     if (!isfinite(start_time)) {
-        fmu_log(inst, MODEL_ERROR, "%s: startTime = %.17g is not finite", fn, start_time);
+        char a[32];
+        fmu_log(inst, MODEL_ERROR, "%s: startTime = %s is not finite", fn,
+                repr_real(a, start_time));
         return MODEL_ERROR;
     }
     inst->g.start_time = start_time;
@@ -351,30 +361,33 @@ ModelStatus fmu_do_step(FmuInstance *inst, const char *fn, double t, double h)
     ModelLogger logger;
     ModelStatus st;
     double ts, hs;
+    char a[32], b[32], c[32]; /* reals of a message */
     if (inst->g.phase == FMU_TERMINATED) {
-        fmu_log(inst, MODEL_ERROR, "%s at t = %.17g after Terminate is not allowed", fn, t);
+        fmu_log(inst, MODEL_ERROR, "%s at t = %s after Terminate is not allowed", fn,
+                repr_real(a, t));
         return MODEL_ERROR;
     }
     if (fmu_require_phase(inst, fn, FMU_MASK(FMU_STEP_COMPLETE)) != MODEL_OK) return MODEL_ERROR;
     if (inst->g.failed) {
-        fmu_log(inst, MODEL_DISCARD, "step at t = %.17g refused: the instance failed earlier (%s)",
-                t, inst->g.failure);
+        fmu_log(inst, MODEL_DISCARD, "step at t = %s refused: the instance failed earlier (%s)",
+                repr_real(a, t), inst->g.failure);
         return MODEL_DISCARD;
     }
     if (!isfinite(t)) {
-        fmu_log(inst, MODEL_ERROR, "%s: currentCommunicationPoint = %.17g is not finite", fn, t);
+        fmu_log(inst, MODEL_ERROR, "%s: currentCommunicationPoint = %s is not finite", fn,
+                repr_real(a, t));
         return MODEL_ERROR;
     }
     if (!(isfinite(h) && h > 0.0)) {
         fmu_log(inst, MODEL_ERROR,
-                "%s: communicationStepSize = %.17g is out of range: must be finite and > 0", fn,
-                h);
+                "%s: communicationStepSize = %s is out of range: must be finite and > 0", fn,
+                repr_real(a, h));
         return MODEL_ERROR;
     }
     if (!isfinite(t + h)) {
         fmu_log(inst, MODEL_ERROR,
-                "%s: currentCommunicationPoint + communicationStepSize = %.17g + %.17g = %.17g "
-                "is not finite", fn, t, h, t + h);
+                "%s: currentCommunicationPoint + communicationStepSize = %s + %s = %s "
+                "is not finite", fn, repr_real(a, t), repr_real(b, h), repr_real(c, t + h));
         return MODEL_ERROR;
     }
     fmu_snap_interval(inst, t, h, &ts, &hs);
@@ -386,7 +399,8 @@ ModelStatus fmu_do_step(FmuInstance *inst, const char *fn, double t, double h)
     if (st == MODEL_DISCARD) {
         inst->g.failed = 1;
         if (inst->g.failure[0] == '\0')
-            snprintf(inst->g.failure, FMU_FAILURE_CAPACITY, "step at t = %.17g failed", t);
+            snprintf(inst->g.failure, FMU_FAILURE_CAPACITY, "step at t = %s failed",
+                     repr_real(a, t));
         return MODEL_DISCARD;
     }
     if (st >= MODEL_ERROR) {

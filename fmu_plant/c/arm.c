@@ -6,35 +6,17 @@
 #include <stdlib.h>
 #include <string.h>
 
-void arm_format_real(char *buffer, size_t capacity, double x)
-{
-    int digits;
-    if (isnan(x)) {
-        snprintf(buffer, capacity, "nan");
-        return;
-    }
-    if (isinf(x)) {
-        snprintf(buffer, capacity, x > 0 ? "inf" : "-inf");
-        return;
-    }
-    for (digits = 15; digits <= 17; digits++) {
-        snprintf(buffer, capacity, "%.*g", digits, x);
-        if (strtod(buffer, NULL) == x) break;
-    }
-    if (strpbrk(buffer, ".e") == NULL && strlen(buffer) + 3 <= capacity)
-        strcat(buffer, ".0");
-}
-
-static int not_finite(const char *name, double v, char *message, size_t capacity)
+static int not_finite(const char *name, double v, ArmFormat format, char *message,
+                      size_t capacity)
 {
     char text[32];
     if (isfinite(v)) return 0;
-    arm_format_real(text, sizeof text, v);
+    format(text, sizeof text, v);
     snprintf(message, capacity, "%s must be a finite real number, got %s", name, text);
     return 1;
 }
 
-int arm_params_check(const ArmParams *p, char *message, size_t capacity)
+int arm_params_check(const ArmParams *p, ArmFormat format, char *message, size_t capacity)
 {
     const char *pos_names[4] = {"l1", "l2", "m1", "m2"};
     const double pos_values[4] = {p->l1, p->l2, p->m1, p->m2};
@@ -47,29 +29,29 @@ int arm_params_check(const ArmParams *p, char *message, size_t capacity)
     char a[32], b[32];
     int i;
     for (i = 0; i < 4; i++) {
-        if (not_finite(pos_names[i], pos_values[i], message, capacity)) return 1;
+        if (not_finite(pos_names[i], pos_values[i], format, message, capacity)) return 1;
         if (pos_values[i] <= 0.0) {
-            arm_format_real(a, sizeof a, pos_values[i]);
+            format(a, sizeof a, pos_values[i]);
             snprintf(message, capacity, "%s must be > 0 (range (0, inf)), got %s", pos_names[i],
                      a);
             return 1;
         }
     }
     for (i = 0; i < 5; i++)
-        if (not_finite(fin_names[i], fin_values[i], message, capacity)) return 1;
+        if (not_finite(fin_names[i], fin_values[i], format, message, capacity)) return 1;
     for (i = 0; i < 6; i++)
-        if (not_finite(pair_names[i], pair_values[i], message, capacity)) return 1;
+        if (not_finite(pair_names[i], pair_values[i], format, message, capacity)) return 1;
     if (p->mass_variation) {
         if (fabs(p->dm1) >= p->m1) {
-            arm_format_real(a, sizeof a, p->m1);
-            arm_format_real(b, sizeof b, p->dm1);
+            format(a, sizeof a, p->m1);
+            format(b, sizeof b, p->dm1);
             snprintf(message, capacity,
                      "dm1 must satisfy |dm1| < m1 = %s (range (-m1, m1)), got %s", a, b);
             return 1;
         }
         if (fabs(p->dm2) >= p->m2) {
-            arm_format_real(a, sizeof a, p->m2);
-            arm_format_real(b, sizeof b, p->dm2);
+            format(a, sizeof a, p->m2);
+            format(b, sizeof b, p->dm2);
             snprintf(message, capacity,
                      "dm2 must satisfy |dm2| < m2 = %s (range (-m2, m2)), got %s", a, b);
             return 1;

@@ -30,8 +30,12 @@ typedef struct {
 
 typedef enum { ARM_DP5 = 0, ARM_RK4 = 1 } ArmIntegrator;
 
-/* The ArmParams checks: 0 when valid, else 1 with the message (the Python wording). */
-int arm_params_check(const ArmParams *p, char *message, size_t capacity);
+/* How a message writes a real (the model file's formatter: Python's repr). */
+typedef void (*ArmFormat)(char *buffer, size_t capacity, double x);
+
+/* The ArmParams checks: 0 when valid, else 1 with the message (the Python wording, reals
+ * written by `format`). */
+int arm_params_check(const ArmParams *p, ArmFormat format, char *message, size_t capacity);
 void arm_constants(const ArmParams *p, ArmConstants *k);
 
 /* _rhs: (dq1, dq2, ddq1, ddq2) of eqs 30-31 at (t, x) with torques (u1, u2). */
@@ -47,7 +51,5 @@ void arm_dp5(double t, double h, long n, double x[4], double u1, double u2,
 /* ArmSimulator.n_substeps: max(1, ceil(h / substep - 1e-9)); -1 when above `limit`. */
 long arm_n_substeps(double h, double substep, long limit);
 
-/* Shortest "%.{15,16,17}g" text that reads back as x (Python's repr of a float). */
-void arm_format_real(char *buffer, size_t capacity, double x);
 
 #endif /* FMU_PLANT_ARM_H */

@@ -50,14 +50,14 @@ ModelStatus model_initialize(void *data, ModelValues *values, double start_time,
     publish_start(values);
     for (i = 0; i < 4; i++)
         if (!isfinite(r[X0_INDEX[i]])) {
-            arm_format_real(text, sizeof text, r[X0_INDEX[i]]);
+            model_format_real(text, sizeof text, r[X0_INDEX[i]]);
             model_log(logger, MODEL_ERROR, "initialization failed: parameter %s = %s is not "
                       "finite", X0_NAMES[i], text);
             return MODEL_ERROR;
         }
     if (!(isfinite(r[R_substep]) && r[R_substep] >= ARM_MIN_SUBSTEP
           && r[R_substep] <= ARM_MAX_SUBSTEP)) {
-        arm_format_real(text, sizeof text, r[R_substep]);
+        model_format_real(text, sizeof text, r[R_substep]);
         model_log(logger, MODEL_ERROR, "initialization failed: parameter substep = %s is out "
                   "of range: must be in [%g, %g] s", text, ARM_MIN_SUBSTEP, ARM_MAX_SUBSTEP);
         return MODEL_ERROR;
@@ -89,7 +89,7 @@ ModelStatus model_initialize(void *data, ModelValues *values, double start_time,
     p.d_pos[0] = r[R_d_pos_1];
     p.d_pos[1] = r[R_d_pos_2];
     p.coriolis_paper = values->boolean[B_coriolis_paper];
-    if (arm_params_check(&p, message, sizeof message)) {
+    if (arm_params_check(&p, model_format_real, message, sizeof message)) {
         model_log(logger, MODEL_ERROR, "initialization failed: parameter out of range: %s",
                   message);
         return MODEL_ERROR;
@@ -112,16 +112,16 @@ ModelStatus model_do_step(void *data, ModelValues *values, double t, double h, d
     int i;
     (void)host_h;
     if (!isfinite(u1) || !isfinite(u2)) {
-        arm_format_real(a, sizeof a, t);
-        arm_format_real(b, sizeof b, isfinite(u1) ? u2 : u1);
+        model_format_real(a, sizeof a, t);
+        model_format_real(b, sizeof b, isfinite(u1) ? u2 : u1);
         model_log(logger, MODEL_DISCARD, "t = %s: input %s = %s is not finite", a,
                   isfinite(u1) ? "u[2]" : "u[1]", b);
         return MODEL_DISCARD;
     }
     n = arm_n_substeps(h, d->substep, ARM_MAX_SUBSTEPS);
     if (n < 0) {
-        arm_format_real(a, sizeof a, h);
-        arm_format_real(b, sizeof b, d->substep);
+        model_format_real(a, sizeof a, h);
+        model_format_real(b, sizeof b, d->substep);
         model_log(logger, MODEL_DISCARD, "step h = %s with substep = %s needs %.0f internal "
                   "steps; at most %ld are allowed (the step is refused before it starts)", a,
                   b, ceil(h / d->substep - 1e-9), ARM_MAX_SUBSTEPS);
@@ -132,13 +132,17 @@ ModelStatus model_do_step(void *data, ModelValues *values, double t, double h, d
     else arm_dp5(t, h, n, x, u1, u2, &d->k);
     for (i = 0; i < 4; i++)
         if (!isfinite(x[i])) {
-            arm_format_real(a, sizeof a, t);
-            arm_format_real(b, sizeof b, t + h);
-            arm_format_real(c, sizeof c, x[i]);
+            char u[2][32], from[4][32];
+            int j;
+            model_format_real(a, sizeof a, t);
+            model_format_real(b, sizeof b, t + h);
+            model_format_real(c, sizeof c, x[i]);
+            model_format_real(u[0], sizeof u[0], u1);
+            model_format_real(u[1], sizeof u[1], u2);
+            for (j = 0; j < 4; j++) model_format_real(from[j], sizeof from[j], d->x[j]);
             model_log(logger, MODEL_DISCARD, "t = %s: the arm state diverged (non-finite) in "
-                      "[%s, %s] with u = [%.17g, %.17g] from x = [%.17g, %.17g, %.17g, %.17g]: "
-                      "reached %s = %s", a, a, b, u1, u2, d->x[0], d->x[1], d->x[2], d->x[3],
-                      X_NAMES[i], c);
+                      "[%s, %s] with u = [%s, %s] from x = [%s, %s, %s, %s]: reached %s = %s",
+                      a, a, b, u[0], u[1], from[0], from[1], from[2], from[3], X_NAMES[i], c);
             return MODEL_DISCARD;
         }
     memcpy(d->x, x, sizeof x);
@@ -160,7 +164,7 @@ ModelStatus model_validate_state(const void *data, const ModelValues *values, in
     int i;
     if (!initialized) return model_state_block_zero(data, sizeof(ArmData), "an arm", logger);
     if (!isfinite(d->t)) {
-        arm_format_real(text, sizeof text, d->t);
+        model_format_real(text, sizeof text, d->t);
         model_log(logger, MODEL_ERROR, "state refused: the arm's time %s is not finite", text);
         return MODEL_ERROR;
     }
@@ -168,20 +172,20 @@ ModelStatus model_validate_state(const void *data, const ModelValues *values, in
         return MODEL_ERROR;
     if (memcmp(&d->k, &fresh.k, sizeof d->k) != 0 || d->integrator != fresh.integrator
         || d->pad_ != 0 || !(d->substep == fresh.substep)) {
-        arm_format_real(text, sizeof text, d->substep);
+        model_format_real(text, sizeof text, d->substep);
         model_log(logger, MODEL_ERROR, "state refused: the arm's constants, integrator or "
                   "substep (%s) are not those its parameters build", text);
         return MODEL_ERROR;
     }
     for (i = 0; i < 4; i++) {
         if (!isfinite(d->x[i])) {
-            arm_format_real(text, sizeof text, d->x[i]);
+            model_format_real(text, sizeof text, d->x[i]);
             model_log(logger, MODEL_ERROR, "state refused: the arm state %s = %s is not finite",
                       X_NAMES[i], text);
             return MODEL_ERROR;
         }
         if (!(values->real[X_INDEX[i]] == d->x[i])) {
-            arm_format_real(text, sizeof text, values->real[X_INDEX[i]]);
+            model_format_real(text, sizeof text, values->real[X_INDEX[i]]);
             model_log(logger, MODEL_ERROR, "state refused: the output %s = %s is not the arm "
                       "state", X_NAMES[i], text);
             return MODEL_ERROR;

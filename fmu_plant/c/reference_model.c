@@ -84,8 +84,11 @@ ModelStatus model_validate_state(const void *data, const ModelValues *values, in
     if (!initialized)
         return model_state_block_zero(data, sizeof(ReferenceData), "a reference", logger);
     if (!isfinite(d->t0) || !(isfinite(d->h0) && d->h0 >= 0.0)) {
-        model_log(logger, MODEL_ERROR, "state refused: the reference's start time %.17g or "
-                  "first step size %.17g is not finite (or < 0)", d->t0, d->h0);
+        char a[32], b[32];
+        model_format_real(a, sizeof a, d->t0);
+        model_format_real(b, sizeof b, d->h0);
+        model_log(logger, MODEL_ERROR, "state refused: the reference's start time %s or "
+                  "first step size %s is not finite (or < 0)", a, b);
         return MODEL_ERROR;
     }
     if (model_state_rebuild(&fresh, sizeof fresh, values, d->t0, logger) != MODEL_OK)
