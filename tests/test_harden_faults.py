@@ -106,10 +106,13 @@ def test_sigterm_ends_the_child_keeps_rows_and_cleans_up(fmus, tmp_path, how):
     ssp = _ssp(fmus, tmp_path, 6, t_fail=0.5)
     out = tmp_path / "out"
     env = dict(os.environ, TMPDIR=str(tmp_path), PYTHONFAULTHANDLER="1")
+    # as from a terminal: SIGINT at its default, even when the suite itself runs with it
+    # ignored (a background job of a non-interactive shell, whose children inherit that)
     p = subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", str(ssp), "--step", "1e-4",
                           "--stop-time", "1", "--out", str(out), "--quiet"],
                          cwd=str(ROOT), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True, env=env, start_new_session=True)
+                         text=True, env=env, start_new_session=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 60
     work = None
     while time.monotonic() < deadline:  # wait until the child hangs in F at t = 0.5
