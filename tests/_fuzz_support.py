@@ -18,7 +18,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from _native_support import extract, fmpy_include
+from _native_support import extract, fmpy_include, source_files
 
 __all__ = ["HARNESS", "SEEDS", "FuzzRun", "compile_harness", "line_coverage", "replay_coverage",
            "run_fuzzer"]
@@ -31,18 +31,6 @@ STATE_INTEGERS = {"Sensor": (64, 224)}
 HERE = Path(__file__).resolve().parent
 HARNESS = HERE / "fuzz" / "fuzz_fmi.c"
 SEEDS = HERE / "fuzz" / "corpus" / "seeds"
-
-
-def _source_files(d: Path) -> list[Path]:
-    from xml.etree import ElementTree as ET
-
-    root = ET.parse(d / "modelDescription.xml").getroot()
-    if root.get("fmiVersion", "").startswith("2"):
-        names = [f.get("name") for f in root.iterfind("CoSimulation/SourceFiles/File")]
-    else:
-        bd = ET.parse(d / "sources" / "buildDescription.xml").getroot()
-        names = [f.get("name") for f in bd.iter("SourceFile")]
-    return [d / "sources" / n for n in names]
 
 
 def compile_harness(fmu: Path, dest: Path, coverage: bool = False) -> Path:
@@ -64,7 +52,7 @@ def compile_harness(fmu: Path, dest: Path, coverage: bool = False) -> Path:
            "-Wall", "-Wextra", "-Werror", f"-I{d / 'sources'}", f"-I{fmpy_include()}"]
     if coverage:
         cmd += ["-fprofile-instr-generate", "-fcoverage-mapping"]
-    cmd += [str(HARNESS), *map(str, _source_files(d)), "-lm", "-o", str(exe)]
+    cmd += [str(HARNESS), *map(str, source_files(d)), "-lm", "-o", str(exe)]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     if proc.returncode != 0:
         raise RuntimeError(f"compiling the harness failed: {' '.join(cmd)}\n{proc.stderr}")
@@ -110,7 +98,7 @@ def line_coverage(fmu: Path, corpus: Path, dest: Path) -> float:
     """Line coverage (%) of the FMU's source files when the corpus is replayed by the
     coverage build of the harness (llvm-profdata + llvm-cov report)."""
     exe = compile_harness(fmu, dest, coverage=True)
-    return replay_coverage(exe, corpus, dest, _source_files(extract(fmu, dest)))
+    return replay_coverage(exe, corpus, dest, source_files(extract(fmu, dest)))
 
 
 def replay_coverage(exe: Path, corpus: Path, dest: Path, sources: list[Path],

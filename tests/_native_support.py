@@ -39,6 +39,8 @@ __all__ = [
     "AARCH64_SYSROOT",
     "format_real_values",
     "compile_format_dump",
+    "format_real_mismatches",
+    "source_files",
 ]
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -144,9 +146,10 @@ def format_real_values(n: int = 20000, seed: int = 5) -> list[float]:
     short decimals of every magnitude, signed zeros, subnormals, the extremes, and ``n``
     random bit patterns (finite, NaN and infinities included)."""
     import math
+    import random
     import struct
 
-    rng = __import__("random").Random(seed)
+    rng = random.Random(seed)
     xs = [0.0, -0.0, 5e-324, -5e-324, 2.2250738585072014e-308, sys.float_info.max,
           -sys.float_info.max, math.inf, -math.inf, math.nan, 0.1, 0.5, 1.0, -1.0, 1 / 3]
     for e in range(-12, 25):
@@ -160,21 +163,49 @@ def format_real_values(n: int = 20000, seed: int = 5) -> list[float]:
 
 
 def compile_format_dump(fmu_dir: Path, dest: Path, target: str = "linux64") -> Path:
-    """``tests/c_host/format_real_dump.c`` linked with the shipped sources of the FMI 2.0 FMU
-    unzipped in ``fmu_dir`` (its ``<SourceFiles>``) for ``target`` (linux64 with gcc, win64
-    with mingw-w64)."""
-    from xml.etree import ElementTree as ET
-
-    md = ET.parse(fmu_dir / "modelDescription.xml").getroot()
-    sources = [str(fmu_dir / "sources" / f.get("name"))
-               for f in md.iterfind("CoSimulation/SourceFiles/File")]
+    """``tests/c_host/format_real_dump.c`` linked with the shipped sources of the FMU unzipped
+    in ``fmu_dir`` for ``target`` (linux64 with gcc, win64 with mingw-w64)."""
     cc, exe = (("x86_64-w64-mingw32-gcc", dest / "format_real_dump.exe") if target == "win64"
                else ("gcc", dest / "format_real_dump"))
     subprocess.run([cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror",
                     f"-I{fmu_dir / 'sources'}", f"-I{fmpy_include()}",
-                    str(HOST_SRC.parent / "format_real_dump.c"), *sources, "-lm", "-o",
-                    str(exe)], check=True, capture_output=True, text=True, timeout=120)
+                    str(HOST_SRC.parent / "format_real_dump.c"),
+                    *map(str, source_files(fmu_dir)), "-lm", "-o", str(exe)],
+                   check=True, capture_output=True, text=True, timeout=120)
     return exe
+
+
+def format_real_mismatches(run: Sequence[str], dest: Path,
+                           env: Mapping[str, str] | None = None) -> list[tuple[float, str]]:
+    """``(x, text)`` for every value of :func:`format_real_values` that the compiled
+    ``format_real_dump`` (``run``: its command, e.g. under wine) writes otherwise than
+    Python's repr (``dest``: where the values file goes)."""
+    import numpy as np
+
+    xs = format_real_values()
+    data = dest / "values.bin"
+    np.array(xs, dtype=np.float64).tofile(data)
+    proc = subprocess.run([*run, str(data)], env=env, capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    out = proc.stdout.splitlines()
+    assert len(out) == len(xs), len(out)
+    return [(x, got) for x, got in zip(xs, out) if got != repr(x)]
+
+
+def source_files(d: Path) -> list[Path]:
+    """The shipped source files of the FMU unzipped in ``d`` (FMI 2.0: ``<SourceFiles>``;
+    FMI 3.0: ``sources/buildDescription.xml``)."""
+    from xml.etree import ElementTree as ET
+
+    root = ET.parse(d / "modelDescription.xml").getroot()
+    if root.get("fmiVersion", "").startswith("2"):
+        names = [f.get("name") for f in root.iterfind("CoSimulation/SourceFiles/File")]
+    else:
+        bd = ET.parse(d / "sources" / "buildDescription.xml").getroot()
+        names = [f.get("name") for f in bd.iter("SourceFile")]
+    assert names, f"{d.name}: no source files listed"
+    return [d / "sources" / n for n in names]
 
 
 def _win_path(p: Path) -> str:

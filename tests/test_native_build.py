@@ -521,15 +521,8 @@ def test_reals_in_messages_read_as_pythons_repr(native: Path, tmp_path: Path) ->
     """model_format_real, the one formatter of the native messages, writes every double as
     Python's repr does (the pythonfmu FMUs' messages): positional from 1e-4 to below 1e16,
     exponents of two or more digits outside it, nan and the infinities."""
-    import numpy as np
-    from _native_support import compile_format_dump, extract, format_real_values
+    from _native_support import compile_format_dump, extract, format_real_mismatches
 
-    xs = format_real_values()
     exe = compile_format_dump(extract(fmu(native, "Reference", 2), tmp_path), tmp_path)
-    data = tmp_path / "values.bin"
-    np.array(xs, dtype=np.float64).tofile(data)
-    out = subprocess.run([str(exe), str(data)], capture_output=True, text=True, check=True,
-                         timeout=60).stdout.splitlines()
-    assert len(out) == len(xs)
-    wrong = [(x, got) for x, got in zip(xs, out) if got != repr(x)]
+    wrong = format_real_mismatches([str(exe)], tmp_path)
     assert not wrong, wrong[:10]

@@ -29,10 +29,11 @@ from _native_support import (
     compile_host,
     extract,
     fmpy_include,
-    format_real_values,
+    format_real_mismatches,
     native_fmus,
     read_csv,
     run_host,
+    source_files,
     wine_env,
     write_plan,
 )
@@ -266,14 +267,7 @@ def test_win64_messages_read_as_pythons_repr(wine, native, work):
     d = work / "format_win64"
     d.mkdir()
     dump = compile_format_dump(extract(native / "native" / "Reference.fmu", d), d, "win64")
-    xs = format_real_values()
-    np.array(xs, dtype=np.float64).tofile(d / "values.bin")
-    proc = subprocess.run([exe, str(dump), str(d / "values.bin")], env=env,
-                          capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    out = proc.stdout.splitlines()
-    assert len(out) == len(xs)
-    wrong = [(x, got) for x, got in zip(xs, out) if got != repr(x)]
+    wrong = format_real_mismatches([exe, str(dump)], d, env=env)
     assert not wrong, wrong[:10]
 
 
@@ -468,21 +462,6 @@ _BAD = {  # per FMU: a Real input, a Real output, a bad parameter, an Integer/Bo
 }
 
 
-def _source_files(d: Path) -> list[Path]:
-    """The C files an unzipped native FMU lists (FMI 2.0: ``<SourceFiles>``; FMI 3.0:
-    ``sources/buildDescription.xml``)."""
-    from xml.etree import ElementTree as ET
-
-    root = ET.parse(d / "modelDescription.xml").getroot()
-    if root.get("fmiVersion", "").startswith("2"):
-        names = [f.get("name") for f in root.iterfind("CoSimulation/SourceFiles/File")]
-    else:
-        bd = ET.parse(d / "sources" / "buildDescription.xml").getroot()
-        names = [f.get("name") for f in bd.iter("SourceFile")]
-    assert names, f"{d.name}: no source files listed"
-    return [d / "sources" / n for n in names]
-
-
 def _compile_sanitized(fmu: Path, dest: Path) -> tuple[Path, object]:
     """The bad-input host of the FMU's FMI version linked statically with the FMU's shipped
     sources, under ASan + UBSan."""
@@ -495,7 +474,7 @@ def _compile_sanitized(fmu: Path, dest: Path) -> tuple[Path, object]:
     cmd = ["gcc", "-std=c99", "-O1", "-g", "-fno-omit-frame-pointer", "-ffp-contract=off",
            "-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-Wall", "-Wextra",
            f"-I{d / 'sources'}", f"-I{fmpy_include()}", str(harness),
-           *map(str, _source_files(d)), "-lm", "-o", str(exe)]
+           *map(str, source_files(d)), "-lm", "-o", str(exe)]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, f"{fmu.name}: {' '.join(cmd)}\n{proc.stderr[-3000:]}"
     return exe, md
@@ -564,7 +543,7 @@ def _sanitized_fmu(fmu: Path, dest: Path) -> Path:
     root = ET.parse(d / "modelDescription.xml").getroot()
     plat = "linux64" if root.get("fmiVersion", "").startswith("2") else "x86_64-linux"
     ident = root.find("CoSimulation").get("modelIdentifier")
-    files = _source_files(d)
+    files = source_files(d)
     lib = dest / f"{ident}.so"
     cmd = ["gcc", "-std=c99", "-O1", "-g", "-fPIC", "-shared", "-fno-omit-frame-pointer",
            "-ffp-contract=off", "-fsanitize=address,undefined", "-fno-sanitize-recover=all",

@@ -35,10 +35,15 @@ def _inprocess(params: dict, n: int) -> list[list[str]]:
     return [[v.hex() for v in sensor.measure(sensor_inputs(k))] for k in range(n)]
 
 
+def _both_kinds(scenario: str) -> dict[str, dict]:
+    """The cases of ``scenario`` run on the pythonfmu Sensor and on the native one."""
+    return {"pythonfmu": run_scenario(scenario, fmu_dir=built_fmus())["cases"],
+            "native": run_scenario(scenario, fmu_dir=native_fmus() / "native")["cases"]}
+
+
 @pytest.fixture(scope="module")
 def kinds() -> dict[str, dict]:
-    return {"pythonfmu": run_scenario("sensor_kinds", fmu_dir=built_fmus())["cases"],
-            "native": run_scenario("sensor_kinds", fmu_dir=native_fmus() / "native")["cases"]}
+    return _both_kinds("sensor_kinds")
 
 
 @pytest.mark.parametrize("case", list(SENSOR_CASES))
@@ -94,8 +99,7 @@ def test_the_fmi3_sensor_measures_the_same():
 
 @pytest.fixture(scope="module")
 def refusals() -> dict[str, dict]:
-    return {"pythonfmu": run_scenario("sensor_refusals", fmu_dir=built_fmus())["cases"],
-            "native": run_scenario("sensor_refusals", fmu_dir=native_fmus() / "native")["cases"]}
+    return _both_kinds("sensor_refusals")
 
 
 @pytest.mark.parametrize("case", list(SENSOR_REFUSALS))

@@ -4,7 +4,6 @@
  * tests/test_native_hosts.py).
  *   format_real_dump <file of doubles> */
 #include <stdio.h>
-#include <string.h>
 
 #include "model.h"
 
